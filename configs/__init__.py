@@ -1,0 +1,1 @@
+"""Shipped YAML configs; installed as the package data ``gridmpc_env.configs``."""

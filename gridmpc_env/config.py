@@ -1,0 +1,397 @@
+"""The environment's configuration: frozen dataclasses with units and defaults.
+
+The defaults are our resolution of the thesis' missing Appendix A (DESIGN.md sections
+3-4). Scenario YAMLs only override them; :meth:`EnvConfig.from_dict` validates every
+key. The defaults themselves describe the randomized two-lane scenario.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from gridmpc_env._validation import as_dict, build, check, check_interval
+from gridmpc_env.grid.settings import GridSettings
+
+EgoModel = Literal["point_mass", "bicycle"]
+Maneuver = Literal["lk", "lc"]
+
+
+def lc_target_lane(lane: int, direction: str, lanes: int) -> int | None:
+    """Lane a TV in ``lane`` changes to (``direction``: left / right / auto), or None."""
+    if direction == "auto":
+        direction = "left" if lane + 1 < lanes else "right"
+    target = lane + 1 if direction == "left" else lane - 1
+    return target if 0 <= target < lanes else None
+
+
+@dataclass(frozen=True)
+class RoadConfig:
+    """Multi-lane road: a straight section followed by a constant-curvature arc (4.1.3)."""
+
+    lanes: int = 2
+    """Number of lanes [-]; lane 0 is the rightmost."""
+    lane_width: float = 3.5
+    """Lane width [m]."""
+    length: float = 2000.0
+    """Road length along the right edge [m]."""
+    curve_start: float = 0.0
+    """Arc length s at which the arc begins [m] (only used when curvature != 0)."""
+    curvature: float = 0.0
+    """Curvature of the right road edge past curve_start, K_r [1/m]; > 0 turns left."""
+
+    def __post_init__(self) -> None:
+        check(self.lanes >= 1, "lanes", f"must be >= 1, got {self.lanes}")
+        check(self.lane_width > 0, "lane_width", f"must be > 0 m, got {self.lane_width}")
+        check(self.length > 0, "length", f"must be > 0 m, got {self.length}")
+        check(0 <= self.curve_start <= self.length, "curve_start", f"must lie in [0, length], got {self.curve_start}")
+        width = self.lanes * self.lane_width
+        # The road-aligned model (2.7) divides by 1 - K d: the road must not reach the arc centre.
+        check(abs(self.curvature) * width < 0.5, "curvature", f"|K| * road width must be < 0.5, got {self.curvature}")
+        sweep = abs(self.curvature) * (self.length - self.curve_start)
+        check(sweep < 3.0, "curvature", f"the arc must turn by less than 3 rad, got {sweep:.2f} rad (shorten length)")
+
+    @property
+    def width(self) -> float:
+        """Total road width [m]."""
+        return self.lanes * self.lane_width
+
+
+@dataclass(frozen=True)
+class EgoConfig:
+    """The ego vehicle (EV): model, initial state (road frame) and input/state bounds."""
+
+    model: EgoModel = "point_mass"
+    """EV model: linear point mass (eq. 2.1) or kinematic bicycle (eq. 2.5 / 2.7)."""
+    s: float = 10.0
+    """Initial position along the road [m]."""
+    d: float = 1.75
+    """Initial lateral position from the right road edge, positive left [m]."""
+    speed: float = 26.0
+    """Initial speed [m/s] (v_s for the point mass, v for the bicycle)."""
+    lateral_speed: float = 0.0
+    """Initial lateral velocity v_d [m/s] (point mass only)."""
+    heading: float = 0.0
+    """Initial heading relative to the road, phi [rad] (bicycle only)."""
+    reference_speed: float = 30.0
+    """Speed the EV wants to drive [m/s]."""
+    reference_lane: int | None = None
+    """Initial reference lane index for the planner (0 = rightmost); None = the start lane."""
+    length: float = 5.0
+    """Vehicle length [m] (l_f = l_r = length / 2 for the bicycle, as in highway-env)."""
+    width: float = 2.0
+    """Vehicle width [m]."""
+    accel: tuple[float, float] = (-6.0, 3.0)
+    """Longitudinal acceleration bounds [m/s^2] (a_x or a)."""
+    lateral_accel: tuple[float, float] = (-1.0, 1.0)
+    """Lateral acceleration bounds a_y [m/s^2] (point mass)."""
+    lateral_speed_bounds: tuple[float, float] = (-1.5, 1.5)
+    """Lateral velocity bounds v_y [m/s] (point mass; a planner state constraint)."""
+    steering: tuple[float, float] = (-0.05, 0.05)
+    """Front-wheel steering bounds delta [rad] (bicycle)."""
+    speed_bounds: tuple[float, float] = (0.0, 40.0)
+    """Speed bounds [m/s]; the env never lets the speed leave them."""
+
+    def __post_init__(self) -> None:
+        check(self.length > 0, "length", f"must be > 0 m, got {self.length}")
+        check(self.width > 0, "width", f"must be > 0 m, got {self.width}")
+        for name in ("accel", "lateral_accel", "lateral_speed_bounds", "steering", "speed_bounds"):
+            check_interval(getattr(self, name), name)
+        check(self.accel[0] <= 0 <= self.accel[1], "accel", f"must contain 0, got {self.accel}")
+        check(self.steering[0] <= 0 <= self.steering[1], "steering", f"must contain 0, got {self.steering}")
+        check(
+            self.speed_bounds[0] <= self.speed <= self.speed_bounds[1],
+            "speed",
+            f"must lie in speed_bounds {self.speed_bounds}, got {self.speed}",
+        )
+        check(self.reference_speed > 0, "reference_speed", f"must be > 0 m/s, got {self.reference_speed}")
+        check(
+            self.reference_lane is None or self.reference_lane >= 0,
+            "reference_lane",
+            f"must be >= 0, got {self.reference_lane}",
+        )
+
+
+@dataclass(frozen=True)
+class TVConfig:
+    """One target vehicle (TV): initial state (road frame) and maneuvers (Tables 4.1-4.3)."""
+
+    s: float = 40.0
+    """Initial position along the road [m]."""
+    d: float = 1.75
+    """Initial lateral position, positive left [m]; its lane is the LK target."""
+    speed: float = 27.0
+    """Initial longitudinal velocity v_s [m/s]."""
+    lateral_speed: float = 0.0
+    """Initial lateral velocity v_d [m/s]."""
+    reference_speed: float | None = None
+    """Speed the TV's LQR tracks [m/s]; None = the initial speed."""
+    length: float = 5.0
+    """Vehicle length [m]."""
+    width: float = 2.0
+    """Vehicle width [m]."""
+    p_lk: float = 1.0
+    """Probability of lane keeping that the EV is told [-]."""
+    p_lc: float = 0.0
+    """Probability of a lane change that the EV is told [-]; p_lk + p_lc = 1."""
+    maneuver: Literal["lk", "lc", "most_likely", "sampled"] = "most_likely"
+    """Maneuver the TV actually drives: fixed, the most likely one, or drawn from p."""
+    maneuver_start: float = 0.0
+    """Time at which the actual maneuver starts [s]; the TV keeps its lane before."""
+    lc_direction: Literal["left", "right", "auto"] = "auto"
+    """Target lane of LC: the lane to the left / right; auto = left if it exists."""
+
+    def __post_init__(self) -> None:
+        check(self.length > 0, "length", f"must be > 0 m, got {self.length}")
+        check(self.width > 0, "width", f"must be > 0 m, got {self.width}")
+        check(0 <= self.p_lk <= 1, "p_lk", f"must lie in [0, 1], got {self.p_lk}")
+        check(0 <= self.p_lc <= 1, "p_lc", f"must lie in [0, 1], got {self.p_lc}")
+        check(abs(self.p_lk + self.p_lc - 1) < 1e-6, "p_lc", f"p_lk + p_lc must be 1, got {self.p_lk + self.p_lc}")
+        check(self.maneuver_start >= 0, "maneuver_start", f"must be >= 0 s, got {self.maneuver_start}")
+        check(self.speed >= 0, "speed", f"must be >= 0 m/s, got {self.speed}")
+
+
+@dataclass(frozen=True)
+class LQRWeights:
+    """Weights of the TV's discrete LQR (eq. 2.12-2.13); the gains are computed from them."""
+
+    speed: float = 1.0
+    """Weight on the speed error (v_s - v_ref)^2 [(m/s)^-2]."""
+    accel: float = 4.0
+    """Weight on the longitudinal input a_x^2 [(m/s^2)^-2]."""
+    lateral: float = 1.0
+    """Weight on the lateral position error (d - d_ref)^2 [m^-2]."""
+    lateral_speed: float = 3.0
+    """Weight on the lateral velocity v_d^2 [(m/s)^-2]."""
+    lateral_accel: float = 5.0
+    """Weight on the lateral input a_y^2 [(m/s^2)^-2]."""
+
+    def __post_init__(self) -> None:
+        for name in ("speed", "lateral", "lateral_speed"):
+            check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+        for name in ("accel", "lateral_accel"):
+            check(getattr(self, name) > 0, name, f"must be > 0, got {getattr(self, name)}")
+        check(self.speed > 0, "speed", "must be > 0 (the speed mode must be stabilized)")
+        check(self.lateral > 0, "lateral", "must be > 0 (the lateral mode must be stabilized)")
+
+
+@dataclass(frozen=True)
+class TVModelConfig:
+    """The TV model shared by all TVs: bounds, noise and LQR weights (DESIGN.md 3-4)."""
+
+    accel: tuple[float, float] = (-3.0, 2.0)
+    """Bounds on the total longitudinal acceleration, u_min / u_max [m/s^2]."""
+    lateral_accel: tuple[float, float] = (-0.25, 0.25)
+    """Bounds on the total lateral acceleration [m/s^2]."""
+    lateral_speed: tuple[float, float] = (-1.0, 1.0)
+    """Bounds on the lateral velocity v_d [m/s]."""
+    speed_bounds: tuple[float, float] = (0.0, 40.0)
+    """Bounds on the longitudinal velocity v_s [m/s]."""
+    noise_std: tuple[float, float] = (0.3, 0.05)
+    """Std of the acceleration noise w (longitudinal, lateral) [m/s^2]."""
+    noise_truncation: float = 3.0
+    """Noise is truncated at this many std, w_max = noise_truncation * noise_std [-]."""
+    lqr: LQRWeights = field(default_factory=LQRWeights)
+    """LQR weights of the TV controller."""
+    observation_noise: bool = False
+    """Add bounded measurement noise to the observed TV states (eq. 3.15)."""
+    observation_noise_std: tuple[float, float, float, float] = (0.1, 0.0, 0.05, 0.0)
+    """Measurement noise std on [s, v_s, d, v_d] [m, m/s, m, m/s]; truncated like w."""
+
+    def __post_init__(self) -> None:
+        for name in ("accel", "lateral_accel", "lateral_speed", "speed_bounds"):
+            check_interval(getattr(self, name), name)
+            if name != "speed_bounds":
+                low, high = getattr(self, name)
+                check(low <= 0 <= high, name, f"must contain 0, got {(low, high)}")
+        check(all(x >= 0 for x in self.noise_std), "noise_std", f"must be >= 0, got {self.noise_std}")
+        check(self.noise_truncation > 0, "noise_truncation", f"must be > 0, got {self.noise_truncation}")
+        check(
+            all(x >= 0 for x in self.observation_noise_std),
+            "observation_noise_std",
+            f"must be >= 0, got {self.observation_noise_std}",
+        )
+
+    @property
+    def observation_noise_bound(self) -> tuple[float, float, float, float]:
+        """Worst-case measurement error w_max on [s, v_s, d, v_d] (eq. 3.15); zeros if off."""
+        if not self.observation_noise:
+            return (0.0, 0.0, 0.0, 0.0)
+        s, vs, d, vd = (self.noise_truncation * x for x in self.observation_noise_std)
+        return (s, vs, d, vd)
+
+
+@dataclass(frozen=True)
+class RandomTrafficConfig:
+    """Seeded random TVs drawn at every reset (the ``random_*`` scenarios)."""
+
+    count: tuple[int, int] = (1, 4)
+    """Inclusive range of the number of TVs [-]."""
+    s_ahead: tuple[float, float] = (25.0, 200.0)
+    """Range of the TVs' initial distance ahead of the EV centre [m]."""
+    speed: tuple[float, float] = (22.0, 28.0)
+    """Range of the TVs' speeds [m/s]."""
+    p_lc: tuple[float, float] = (0.0, 0.4)
+    """Range of the LC probability the EV is told [-]."""
+    maneuver_start: tuple[float, float] = (0.0, 10.0)
+    """Range of the start time of the actual (sampled) maneuver [s]."""
+    min_gap: float = 15.0
+    """Minimum bumper gap between two vehicles at reset [m]."""
+
+    def __post_init__(self) -> None:
+        check(1 <= self.count[0] <= self.count[1], "count", f"must be 1 <= low <= high, got {self.count}")
+        check_interval(self.s_ahead, "s_ahead")
+        check_interval(self.speed, "speed", strict=False)
+        check(self.speed[0] >= 0, "speed", f"must be >= 0 m/s, got {self.speed}")
+        check_interval(self.p_lc, "p_lc", strict=False)
+        check(self.p_lc[0] >= 0 and self.p_lc[1] <= 1, "p_lc", f"must lie in [0, 1], got {self.p_lc}")
+        check_interval(self.maneuver_start, "maneuver_start", strict=False)
+        check(self.maneuver_start[0] >= 0, "maneuver_start", f"must be >= 0 s, got {self.maneuver_start}")
+        check(self.min_gap >= 0, "min_gap", f"must be >= 0 m, got {self.min_gap}")
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """Layout of the Dict observation."""
+
+    max_tvs: int = 8
+    """Number of TV slots in ``tvs`` [-]; TV i always fills slot i."""
+    grid: GridSettings = field(default_factory=GridSettings)
+    """Grid of the ``occupancy`` window; the planner reads it too."""
+
+    def __post_init__(self) -> None:
+        check(self.max_tvs >= 1, "max_tvs", f"must be >= 1, got {self.max_tvs}")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the RL reward (the planner ignores it). Per step, roughly in [-1, 1]."""
+
+    speed: float = 1.0
+    """Weight of speed tracking, 1 - |v - v_ref| / v_ref, clipped to [0, 1] [-]."""
+    lane_centre: float = 0.1
+    """Penalty weight of the distance to the nearest lane centre / (lane_width / 2) [-]."""
+    comfort: float = 0.05
+    """Penalty weight of the squared normalized action [-]."""
+    collision: float = 10.0
+    """Penalty on the step the EV collides (the episode ends) [-]."""
+    offroad: float = 10.0
+    """Penalty on the step the EV leaves the road (the episode ends) [-]."""
+
+    def __post_init__(self) -> None:
+        for name in ("speed", "lane_centre", "comfort", "collision", "offroad"):
+            check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Headless rendering through highway-env's viewer."""
+
+    screen_width: int = 900
+    """Frame width [px]."""
+    screen_height: int = 180
+    """Frame height [px]."""
+    scaling: float = 4.5
+    """Pixels per metre [px/m]."""
+    centering: tuple[float, float] = (0.3, 0.5)
+    """Position of the EV in the frame, as fractions of width and height [-]."""
+
+    def __post_init__(self) -> None:
+        check(self.screen_width >= 16, "screen_width", f"must be >= 16 px, got {self.screen_width}")
+        check(self.screen_height >= 16, "screen_height", f"must be >= 16 px, got {self.screen_height}")
+        check(self.scaling > 0, "scaling", f"must be > 0, got {self.scaling}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Full configuration of ``gridmpc-highway-v0``."""
+
+    name: str = "random_two_lane"
+    """Scenario name (for logs and result tables)."""
+    duration: float = 40.0
+    """Episode length; truncation after this time [s]."""
+    policy_frequency: int = 5
+    """Decisions per second, 1 / dt [Hz]."""
+    simulation_frequency: int = 15
+    """Integration sub-steps per second [Hz]; a multiple of policy_frequency."""
+    road: RoadConfig = field(default_factory=RoadConfig)
+    ego: EgoConfig = field(default_factory=EgoConfig)
+    tvs: tuple[TVConfig, ...] = ()
+    """Fixed TVs; empty when ``traffic`` draws them."""
+    traffic: RandomTrafficConfig | None = field(default_factory=RandomTrafficConfig)
+    """Random TVs drawn at each reset; null for the fixed scenarios."""
+    tv_model: TVModelConfig = field(default_factory=TVModelConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    def __post_init__(self) -> None:
+        check(self.duration > 0, "duration", f"must be > 0 s, got {self.duration}")
+        check(self.policy_frequency >= 1, "policy_frequency", f"must be >= 1 Hz, got {self.policy_frequency}")
+        check(
+            self.simulation_frequency >= self.policy_frequency
+            and self.simulation_frequency % self.policy_frequency == 0,
+            "simulation_frequency",
+            f"must be a multiple of policy_frequency ({self.policy_frequency}), got {self.simulation_frequency}",
+        )
+        check(not (self.tvs and self.traffic), "traffic", "set either 'tvs' or 'traffic', not both")
+        n_max = len(self.tvs) if self.traffic is None else self.traffic.count[1]
+        check(
+            n_max <= self.observation.max_tvs,
+            "observation.max_tvs",
+            f"must be >= the number of TVs ({n_max}), got {self.observation.max_tvs}",
+        )
+        check(
+            0 <= self.ego.d <= self.road.width,
+            "ego.d",
+            f"must lie on the road [0, {self.road.width}] m, got {self.ego.d}",
+        )
+        check(
+            self.ego.reference_lane is None or self.ego.reference_lane < self.road.lanes,
+            "ego.reference_lane",
+            f"must be < lanes ({self.road.lanes}), got {self.ego.reference_lane}",
+        )
+
+        for i, tv in enumerate(self.tvs):
+            self._check_tv(i, tv)
+
+    def _check_tv(self, i: int, tv: TVConfig) -> None:
+        key = f"tvs[{i}]"
+        half_w = tv.width / 2
+        check(
+            half_w <= tv.d <= self.road.width - half_w,
+            f"{key}.d",
+            f"TV {i} is off the road: d = {tv.d} m, its body must lie in [0, {self.road.width}] m",
+        )
+        check(0 <= tv.s <= self.road.length, f"{key}.s", f"TV {i} is off the road: s = {tv.s} m")
+        lane = min(int(tv.d // self.road.lane_width), self.road.lanes - 1)
+        if tv.p_lc > 0 or tv.maneuver == "lc":
+            target = lc_target_lane(lane, tv.lc_direction, self.road.lanes)
+            check(
+                target is not None, f"{key}.lc_direction", f"TV {i} in lane {lane} has no lane to the {tv.lc_direction}"
+            )
+        others = [("the EV", self.ego.s, self.ego.d, self.ego.length, self.ego.width)]
+        others += [(f"TV {j}", o.s, o.d, o.length, o.width) for j, o in enumerate(self.tvs[:i])]
+        for label, s, d, length, width in others:
+            overlap = abs(tv.s - s) < (tv.length + length) / 2 and abs(tv.d - d) < (tv.width + width) / 2
+            check(not overlap, key, f"TV {i} at (s={tv.s}, d={tv.d}) overlaps {label} at (s={s}, d={d})")
+
+    @property
+    def dt(self) -> float:
+        """Sampling time of the policy [s]."""
+        return 1.0 / self.policy_frequency
+
+    @property
+    def substeps(self) -> int:
+        """Integration sub-steps per policy step [-]."""
+        return self.simulation_frequency // self.policy_frequency
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> EnvConfig:
+        """Validated config from a (partial) mapping; unknown keys raise naming the key."""
+        return build(cls, data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (round-trips through :meth:`from_dict`)."""
+        return as_dict(self)

@@ -1,0 +1,198 @@
+"""``gridmpc-highway-v0``: an EV among LQR-driven TVs on a straight or curved highway.
+
+The env class only orchestrates: the road geometry, the vehicles, the observation,
+the reward and the renderer each live in their own module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from highway_env import utils as hw_utils
+from highway_env.road.road import Road
+
+from gridmpc_env._validation import deep_merge
+from gridmpc_env.actions import ActionMapper, validate_action
+from gridmpc_env.config import EnvConfig, TVConfig
+from gridmpc_env.grid import GridWindow
+from gridmpc_env.observation import ObservationBuilder
+from gridmpc_env.rendering import Renderer
+from gridmpc_env.reward import reward_terms
+from gridmpc_env.road import RoadGeometry
+from gridmpc_env.scenarios import load_scenario, sample_traffic
+from gridmpc_env.tv_model import TVDynamics
+from gridmpc_env.vehicles import EgoBicycle, EgoPointMass, RoadFrameVehicle, TargetVehicle
+
+
+class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """Highway env of the thesis' scenarios (DESIGN.md section 3).
+
+    Args:
+        config: a full or partial config mapping (validated; unknown keys raise), or an
+            :class:`EnvConfig`. Applied on top of ``scenario`` when both are given.
+        scenario: optional preset name or YAML path (see ``load_scenario``).
+        render_mode: ``None``, ``"rgb_array"`` (headless) or ``"human"``.
+
+    Example:
+        >>> import gymnasium as gym, gridmpc_env
+        >>> env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
+        >>> obs, info = env.reset(seed=0)
+        >>> sorted(obs)
+        ['ego', 'occupancy', 'tvs']
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 5}  # noqa: RUF012 (gymnasium API)
+
+    def __init__(
+        self,
+        config: Mapping[str, Any] | EnvConfig | None = None,
+        scenario: str | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__()
+        self.config = self._resolve_config(config, scenario)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": self.config.policy_frequency}
+        self.geometry = RoadGeometry(self.config.road)
+        self.tv_dynamics = TVDynamics.from_config(self.config.tv_model, self.config.dt)
+        self.actions = ActionMapper(self.config.ego)
+        self.observer = ObservationBuilder(self.config, self.geometry)
+        self.action_space = ActionMapper.space()
+        self.observation_space = self.observer.space()  # type: ignore[assignment]
+        self.renderer = Renderer(self.config.render, render_mode or "rgb_array", self.config.simulation_frequency)
+        self.road = Road(network=self.geometry.build_network(), np_random=None, record_history=False)
+        self.ego: RoadFrameVehicle
+        self.tvs: list[TargetVehicle] = []
+        self.time = 0.0
+        self.window: GridWindow
+        self._measured = np.zeros((0, 4))
+        self._crashed = False
+        self._offroad = False
+
+    @staticmethod
+    def _resolve_config(config: Mapping[str, Any] | EnvConfig | None, scenario: str | None) -> EnvConfig:
+        if isinstance(config, EnvConfig):
+            return config if scenario is None else EnvConfig.from_dict(load_scenario(scenario, config.to_dict()))
+        if scenario is not None:
+            return EnvConfig.from_dict(load_scenario(scenario, config or {}))
+        return EnvConfig.from_dict(deep_merge({}, config or {}))
+
+    # --- gym API -----------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        self.time = 0.0
+        self._crashed = self._offroad = False
+        cfg = self.config
+        ego_cls = EgoPointMass if cfg.ego.model == "point_mass" else EgoBicycle
+        self.ego = ego_cls(self.road, self.geometry, cfg.ego)
+        tv_configs = cfg.tvs if cfg.traffic is None else sample_traffic(cfg.traffic, cfg, self.geometry, self.np_random)
+        self.tvs = [self._make_tv(i, tv) for i, tv in enumerate(tv_configs)]
+        self.road.vehicles = [self.ego, *self.tvs]
+        obs = self._observe()
+        return obs, self._info()
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        if not hasattr(self, "ego"):
+            raise RuntimeError("call reset() before step()")
+        normalized = validate_action(action)
+        self.ego.act(self.actions.to_physical(normalized))
+        for tv in self.tvs:
+            tv.decide(self.time, self.np_random)
+        dt_sub = 1.0 / self.config.simulation_frequency
+        for _ in range(self.config.substeps):
+            for vehicle in self.road.vehicles:
+                vehicle.step(dt_sub)
+            self._crashed = self._crashed or self._ego_collides()
+        self.time += self.config.dt
+        self._offroad = self._ego_offroad()
+        obs = self._observe()
+        rewards = self._reward_terms(normalized)
+        terminated = self._crashed or self._offroad
+        truncated = not terminated and (
+            self.time >= self.config.duration - 1e-9 or self.ego.s + self.ego.LENGTH >= self.geometry.length
+        )
+        info = self._info()
+        info["rewards"] = rewards
+        return obs, float(sum(rewards.values())), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn('render() needs a render_mode, e.g. gym.make(..., render_mode="rgb_array")')
+            return None
+        frame = self.renderer.frame(self.road, self.ego)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    # --- helpers -----------------------------------------------------------------
+    def _make_tv(self, index: int, tv: TVConfig) -> TargetVehicle:
+        maneuver = tv.maneuver
+        if maneuver == "most_likely":
+            maneuver = "lk" if tv.p_lk >= tv.p_lc else "lc"
+        elif maneuver == "sampled":
+            maneuver = "lc" if self.np_random.random() < tv.p_lc else "lk"
+        return TargetVehicle(self.road, self.geometry, tv, self.tv_dynamics, maneuver, index)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        self._measured = self.observer.measure(self.tvs, self.np_random)
+        obs, self.window = self.observer.observe(self.ego, self.tvs, self._measured)
+        return obs
+
+    def _ego_collides(self) -> bool:
+        ego = self.ego
+        polygon = None
+        for tv in self.tvs:
+            reach = (tv.diagonal + ego.diagonal) / 2
+            if abs(tv.s - ego.s) > reach or abs(tv.d - ego.d) > reach:
+                continue  # too far apart to touch: skip the exact rectangle test
+            polygon = ego.polygon() if polygon is None else polygon
+            if hw_utils.are_polygons_intersecting(polygon, tv.polygon(), np.zeros(2), np.zeros(2))[0]:
+                ego.crashed = tv.crashed = True
+                return True
+        return False
+
+    def _ego_offroad(self) -> bool:
+        corners_d = self.ego.corners()[:, 1]
+        return bool(corners_d.min() < 0.0 or corners_d.max() > self.geometry.width)
+
+    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
+        lane = self.geometry.lane_index(self.ego.d)
+        return reward_terms(
+            self.config.reward,
+            speed=self.ego.speed,
+            reference_speed=self.config.ego.reference_speed,
+            lane_offset=self.ego.d - float(self.geometry.lane_centre(lane)),
+            lane_width=self.geometry.lane_width,
+            action=action,
+            crashed=self._crashed,
+            offroad=self._offroad,
+        )
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "time": self.time,
+            "speed": self.ego.speed,
+            "crashed": self._crashed,
+            "offroad": self._offroad,
+            "ego_state": self.ego.state.copy(),
+            "tv_states": self._measured.copy(),
+            "tv_true_states": np.array([tv.state for tv in self.tvs]).reshape(len(self.tvs), 4),
+            "tv_maneuvers": [tv.maneuver_at(self.time) for tv in self.tvs],
+            "grid": self.window.as_info(),
+        }
+
+
+def unwrap(env: gym.Env) -> GridMPCHighwayEnv:
+    """The :class:`GridMPCHighwayEnv` under any wrappers, or a TypeError naming what it is."""
+    base = env.unwrapped
+    if not isinstance(base, GridMPCHighwayEnv):
+        raise TypeError(f"expected a gridmpc-highway-v0 env, got {type(base).__name__}")
+    return base

@@ -1,0 +1,116 @@
+"""The target-vehicle model (thesis 2.2, eq. 2.11-2.13): a point mass in the road frame
+driven by a discrete LQR, with bounded acceleration noise and clipped inputs.
+
+State xi = [s, v_s, d, v_d], input u = [a_s, a_d]. The same matrices serve the env
+(which simulates the TVs) and the grid library (which predicts them, eq. 3.4-3.8).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from gridmpc_env.config import LQRWeights, TVModelConfig
+
+
+def double_integrator(dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Matrices A, B of eq. 2.3 for the state [s, v_s, d, v_d] and input [a_s, a_d]."""
+    a = np.array([[1.0, dt, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, dt], [0.0, 0.0, 0.0, 1.0]])
+    b = np.array([[0.5 * dt**2, 0.0], [dt, 0.0], [0.0, 0.5 * dt**2], [0.0, dt]])
+    return a, b
+
+
+def lqr_gain(weights: LQRWeights, dt: float) -> np.ndarray:
+    """Feedback K of u = K (xi - xi_ref) with the structure of eq. 2.13.
+
+    The longitudinal loop feeds back only the speed error (k12): the TV tracks a speed,
+    not a position. The lateral loop feeds back position and velocity (k21, k32). Each
+    is the infinite-horizon discrete LQR of its own subsystem (the model decouples).
+    """
+    # Longitudinal speed: v+ = v + dt a.
+    p = solve_discrete_are(
+        np.array([[1.0]]), np.array([[dt]]), np.array([[weights.speed]]), np.array([[weights.accel]])
+    )
+    k_speed = float(dt * p[0, 0] / (weights.accel + dt**2 * p[0, 0]))
+    # Lateral: [d, v_d]+ = A2 [d, v_d] + B2 a_d.
+    a2 = np.array([[1.0, dt], [0.0, 1.0]])
+    b2 = np.array([[0.5 * dt**2], [dt]])
+    q2 = np.diag([weights.lateral, weights.lateral_speed])
+    r2 = np.array([[weights.lateral_accel]])
+    p2 = solve_discrete_are(a2, b2, q2, r2)
+    k_lat = np.linalg.solve(r2 + b2.T @ p2 @ b2, b2.T @ p2 @ a2)[0]
+    return -np.array([[0.0, k_speed, 0.0, 0.0], [0.0, 0.0, k_lat[0], k_lat[1]]])
+
+
+@dataclass(frozen=True)
+class TVDynamics:
+    """Discrete TV model built once per env: matrices, gain and bounds."""
+
+    dt: float
+    a: np.ndarray
+    b: np.ndarray
+    k: np.ndarray
+    u_min: np.ndarray
+    """Lower bound of the total acceleration [a_s, a_d] [m/s^2]."""
+    u_max: np.ndarray
+    v_min: np.ndarray
+    """Lower bound of [v_s, v_d] [m/s]."""
+    v_max: np.ndarray
+    noise_std: np.ndarray
+    noise_bound: np.ndarray
+    """w_max: the noise is truncated at +-noise_bound [m/s^2]."""
+
+    @classmethod
+    def from_config(cls, config: TVModelConfig, dt: float) -> TVDynamics:
+        a, b = double_integrator(dt)
+        std = np.array(config.noise_std, dtype=float)
+        return cls(
+            dt=dt,
+            a=a,
+            b=b,
+            k=lqr_gain(config.lqr, dt),
+            u_min=np.array([config.accel[0], config.lateral_accel[0]]),
+            u_max=np.array([config.accel[1], config.lateral_accel[1]]),
+            v_min=np.array([config.speed_bounds[0], config.lateral_speed[0]]),
+            v_max=np.array([config.speed_bounds[1], config.lateral_speed[1]]),
+            noise_std=std,
+            noise_bound=config.noise_truncation * std,
+        )
+
+    @property
+    def closed_loop(self) -> np.ndarray:
+        """A + B K, the error dynamics of eq. 3.7."""
+        return self.a + self.b @ self.k
+
+    def input_bounds(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Acceleration bounds at state xi: u_min/u_max tightened so that v stays in its limits."""
+        v = xi[..., [1, 3]]
+        low = np.maximum(self.u_min, (self.v_min - v) / self.dt)
+        high = np.minimum(self.u_max, (self.v_max - v) / self.dt)
+        return np.minimum(low, high), high
+
+    def control(self, xi: np.ndarray, xi_ref: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """Applied acceleration: LQR feedback (eq. 2.12) plus noise, clipped to the bounds.
+
+        Clipping the total acceleration (noise included) keeps every TV inside the
+        envelope the FMPC assumes (thesis Assumption 5).
+        """
+        low, high = self.input_bounds(xi)
+        return np.clip(self.k @ (xi - xi_ref) + noise, low, high)
+
+    def sample_noise(self, rng: np.random.Generator) -> np.ndarray:
+        """Acceleration noise w ~ N(0, diag(std^2)) truncated at +-w_max (by redrawing)."""
+        w = rng.standard_normal(2) * self.noise_std
+        for i in range(2):
+            while abs(w[i]) > self.noise_bound[i]:
+                w[i] = rng.standard_normal() * self.noise_std[i]
+        return w
+
+    def step(self, xi: np.ndarray, u: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """Exact state after holding u for dt (default: one sampling period), eq. 2.11."""
+        if dt is None or dt == self.dt:
+            return self.a @ xi + self.b @ u
+        a, b = double_integrator(dt)
+        return a @ xi + b @ u

@@ -1,0 +1,211 @@
+"""Vehicles of the env: highway-env ``Vehicle`` objects whose state lives in the road frame.
+
+Each vehicle integrates its own model in (s, d) and mirrors its pose into highway-env's
+world frame after every sub-step, so highway-env draws it and checks its rectangle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from highway_env.road.road import Road
+from highway_env.vehicle.kinematics import Vehicle
+
+from gridmpc_env.config import EgoConfig, TVConfig, lc_target_lane
+from gridmpc_env.ev_models import bicycle_step, point_mass_step, slip_angle, speed_limited_accel
+from gridmpc_env.road import RoadGeometry
+from gridmpc_env.tv_model import TVDynamics
+
+EV_COLOR = (40, 90, 220)
+"""Thesis blue for the EV (RGB)."""
+TV_COLORS = ((220, 50, 50), (255, 150, 30))
+"""Thesis red and orange for the TVs, alternating (RGB)."""
+
+
+class RoadFrameVehicle(Vehicle):
+    """A highway-env vehicle driven by a road-frame state; subclasses define the model."""
+
+    def __init__(self, road: Road, geometry: RoadGeometry, length: float, width: float) -> None:
+        super().__init__(None, np.zeros(2), 0.0, 0.0)  # no road: skip highway-env's lane search
+        self.road = road
+        self.geometry = geometry
+        self.LENGTH = length
+        self.WIDTH = width
+        self.diagonal = float(np.hypot(length, width))
+        self.check_collisions = False  # the env checks EV-TV contact itself
+
+    # --- road-frame view, overridden per model -----------------------------------
+    @property
+    def s(self) -> float:
+        raise NotImplementedError
+
+    @property
+    def d(self) -> float:
+        raise NotImplementedError
+
+    def road_velocity(self) -> tuple[float, float]:
+        """Velocity (v_s, v_d) along and across the road tangent [m/s]."""
+        raise NotImplementedError
+
+    @property
+    def heading_error(self) -> float:
+        """Heading relative to the road tangent, phi [rad]."""
+        v_s, v_d = self.road_velocity()
+        return float(np.arctan2(v_d, v_s)) if (v_s or v_d) else 0.0
+
+    def sync_world(self) -> None:
+        """Mirror the road-frame pose into highway-env's position, heading and speed."""
+        self.position, self.heading = self.geometry.pose_to_highway(self.s, self.d, self.heading_error)
+        v_s, v_d = self.road_velocity()
+        self.speed = float(np.hypot(v_s, v_d))
+        self.on_state_update()
+
+    def on_state_update(self) -> None:
+        lane = self.geometry.lane_index(self.d)
+        segment = ("a", "b") if self.s < self.geometry.curve_start else ("b", "c")
+        self.lane_index = (*segment, self.geometry.highway_lane_id(lane))
+        if self.road is not None:
+            self.lane = self.road.network.get_lane(self.lane_index)
+            if self.road.record_history:
+                self.history.appendleft(self.create_from(self))
+
+    def corners(self) -> np.ndarray:
+        """Road-frame corners of the footprint (axis-aligned with the lane), shape (4, 2)."""
+        half_l, half_w = self.LENGTH / 2, self.WIDTH / 2
+        return np.array([[self.s + sl * half_l, self.d + sw * half_w] for sl in (-1, 1) for sw in (-1, 1)])
+
+
+class EgoPointMass(RoadFrameVehicle):
+    """EV as the linear point mass of eq. 2.1: state [s, v_s, d, v_d], input [a_s, a_d]."""
+
+    def __init__(self, road: Road, geometry: RoadGeometry, config: EgoConfig) -> None:
+        super().__init__(road, geometry, config.length, config.width)
+        self.config = config
+        self.state = np.array([config.s, config.speed, config.d, config.lateral_speed])
+        self.control = np.zeros(2)
+        self.color = EV_COLOR
+        self.sync_world()
+
+    @property
+    def s(self) -> float:
+        return float(self.state[0])
+
+    @property
+    def d(self) -> float:
+        return float(self.state[2])
+
+    def road_velocity(self) -> tuple[float, float]:
+        return float(self.state[1]), float(self.state[3])
+
+    def act(self, action: np.ndarray | dict | str | None = None) -> None:
+        """Hold the physical input [a_s, a_d] [m/s^2] (dict/str actions are not ours)."""
+        if isinstance(action, np.ndarray):
+            self.control = action.astype(float)
+
+    def step(self, dt: float) -> None:
+        a_s = speed_limited_accel(self.control[0], self.state[1], self.config.speed_bounds, dt)
+        self.state = point_mass_step(self.state, np.array([a_s, self.control[1]]), dt)
+        self.sync_world()
+
+
+class EgoBicycle(RoadFrameVehicle):
+    """EV as the kinematic bicycle, eq. 2.5 / 2.7: state [s, v, d, phi], input [a, delta]."""
+
+    def __init__(self, road: Road, geometry: RoadGeometry, config: EgoConfig) -> None:
+        super().__init__(road, geometry, config.length, config.width)
+        self.config = config
+        self.l_r = self.l_f = config.length / 2  # as highway-env's Vehicle
+        self.state = np.array([config.s, config.speed, config.d, config.heading])
+        self.control = np.zeros(2)
+        self.color = EV_COLOR
+        self.sync_world()
+
+    @property
+    def s(self) -> float:
+        return float(self.state[0])
+
+    @property
+    def d(self) -> float:
+        return float(self.state[2])
+
+    @property
+    def heading_error(self) -> float:
+        return float(self.state[3])
+
+    def road_velocity(self) -> tuple[float, float]:
+        _, v, _, phi = self.state
+        course = phi + slip_angle(self.control[1], self.l_r, self.l_f)
+        return float(v * np.cos(course)), float(v * np.sin(course))
+
+    def act(self, action: np.ndarray | dict | str | None = None) -> None:
+        """Hold the physical input [a, delta] [m/s^2, rad]."""
+        if isinstance(action, np.ndarray):
+            self.control = action.astype(float)
+
+    def step(self, dt: float) -> None:
+        a = speed_limited_accel(self.control[0], self.state[1], self.config.speed_bounds, dt)
+        kappa = float(self.geometry.curvature(self.state[0]))
+        self.state = bicycle_step(self.state, np.array([a, self.control[1]]), dt, kappa, self.l_r, self.l_f)
+        self.sync_world()
+
+
+class TargetVehicle(RoadFrameVehicle):
+    """A TV (eq. 2.11-2.13): LQR-driven point mass with LK / LC maneuvers.
+
+    The acceleration is decided once per sampling period (the model is discrete at dt)
+    and held over the integration sub-steps, like the EV's input.
+    """
+
+    def __init__(
+        self,
+        road: Road,
+        geometry: RoadGeometry,
+        config: TVConfig,
+        dynamics: TVDynamics,
+        actual_maneuver: str,
+        index: int,
+    ) -> None:
+        super().__init__(road, geometry, config.length, config.width)
+        self.config = config
+        self.dynamics = dynamics
+        self.index = index
+        self.actual_maneuver = actual_maneuver
+        self.state = np.array([config.s, config.speed, config.d, config.lateral_speed])
+        self.start_lane = geometry.lane_index(config.d)
+        target = lc_target_lane(self.start_lane, config.lc_direction, geometry.lanes)
+        self.lc_lane = target if target is not None else self.start_lane
+        self.reference_speed = config.speed if config.reference_speed is None else config.reference_speed
+        self.accel = np.zeros(2)
+        self.color = TV_COLORS[index % len(TV_COLORS)]
+        self.sync_world()
+
+    @property
+    def s(self) -> float:
+        return float(self.state[0])
+
+    @property
+    def d(self) -> float:
+        return float(self.state[2])
+
+    def road_velocity(self) -> tuple[float, float]:
+        return float(self.state[1]), float(self.state[3])
+
+    def maneuver_at(self, time: float) -> str:
+        """Maneuver driven at ``time`` [s]: LK until maneuver_start, then the actual one."""
+        return self.actual_maneuver if time >= self.config.maneuver_start else "lk"
+
+    def reference(self, maneuver: str) -> np.ndarray:
+        """xi_ref of a maneuver: target lane centre and reference speed (s is not tracked)."""
+        lane = self.lc_lane if maneuver == "lc" else self.start_lane
+        return np.array([self.state[0], self.reference_speed, float(self.geometry.lane_centre(lane)), 0.0])
+
+    def decide(self, time: float, rng: np.random.Generator) -> None:
+        """Draw the noise and fix the acceleration for the coming sampling period."""
+        noise = self.dynamics.sample_noise(rng)
+        self.accel = self.dynamics.control(self.state, self.reference(self.maneuver_at(time)), noise)
+
+    def act(self, action: np.ndarray | dict | str | None = None) -> None:
+        """TVs drive themselves; highway-env's ``Road.act`` calls this with no action."""
+
+    def step(self, dt: float) -> None:
+        self.state = self.dynamics.step(self.state, self.accel, dt)
+        self.sync_world()

@@ -1,0 +1,103 @@
+"""Observation wrapper for RL: a normalized, compact view of the Dict observation.
+
+The Dict observation is in physical units for the planner. Neural policies want
+features of order one, relative to the EV: this wrapper provides them either as one
+flat Box (for SB3's ``MlpPolicy``) or as a Dict of two Boxes (``MultiInputPolicy``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from gridmpc_env.env import unwrap
+from gridmpc_env.observation import TV_FEATURES
+
+_TV = {name: i for i, name in enumerate(TV_FEATURES)}
+FEATURE_CLIP = 5.0
+"""Normalized features are clipped to +-FEATURE_CLIP [-]."""
+
+
+class RLObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray]]):
+    """Relative, normalized features; optionally a max-pooled occupancy grid.
+
+    Vehicle features: EV [v_s / v_ref - 1, v_d, d offset from road centre / half width,
+    heading / 0.1 rad]; per TV slot [presence, ds / range_front, dv_s / 10, dd / lane_width,
+    v_d, p_lc] (absent slots are zero).
+
+    Args:
+        env: a ``gridmpc-highway-v0`` env (possibly wrapped).
+        occupancy_pool: pool the occupancy window by (cells along s, cells along d) and
+            append it; ``None`` leaves the grid out.
+        as_dict: return ``{"vehicles": Box, "occupancy": Box}`` instead of one flat Box.
+    """
+
+    def __init__(self, env: gym.Env, occupancy_pool: tuple[int, int] | None = None, as_dict: bool = False) -> None:
+        super().__init__(env)
+        base = unwrap(env)
+        self._v_ref = base.config.ego.reference_speed
+        self._half_width = base.geometry.width / 2
+        self._lane_width = base.geometry.lane_width
+        self._range = base.config.observation.grid.range_front
+        self._max_tvs = base.config.observation.max_tvs
+        self.pool = occupancy_pool
+        self.as_dict = as_dict
+        n_vehicle = 4 + 6 * self._max_tvs
+        box = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(n_vehicle,), dtype=np.float32)
+        if occupancy_pool is None:
+            if as_dict:
+                raise ValueError("as_dict=True needs occupancy_pool (the Dict holds the pooled grid)")
+            self.observation_space = box
+            return
+        n_s, n_d = base.observer.grid_shape
+        ps, pd = occupancy_pool
+        if ps < 1 or pd < 1:
+            raise ValueError(f"occupancy_pool must be positive, got {occupancy_pool}")
+        self._pooled_shape = (-(-n_s // ps), -(-n_d // pd))
+        grid = spaces.Box(0.0, 1.0, shape=self._pooled_shape, dtype=np.float32)
+        if as_dict:
+            self.observation_space = spaces.Dict({"vehicles": box, "occupancy": grid})
+        else:
+            flat = int(np.prod(self._pooled_shape))
+            low = np.concatenate([box.low, np.zeros(flat, np.float32)])
+            high = np.concatenate([box.high, np.ones(flat, np.float32)])
+            self.observation_space = spaces.Box(low, high, dtype=np.float32)
+
+    def vehicle_features(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        s, d, v_s, v_d, _, heading = obs["ego"].astype(float)
+        ego = [v_s / self._v_ref - 1.0, v_d, (d - self._half_width) / self._half_width, heading / 0.1]
+        tvs = obs["tvs"].astype(float)
+        present = tvs[:, _TV["presence"]]
+        rel = np.stack(
+            [
+                present,
+                present * (tvs[:, _TV["s"]] - s) / self._range,
+                present * (tvs[:, _TV["v_s"]] - v_s) / 10.0,
+                present * (tvs[:, _TV["d"]] - d) / self._lane_width,
+                present * tvs[:, _TV["v_d"]],
+                present * tvs[:, _TV["p_lc"]],
+            ],
+            axis=1,
+        )
+        features = np.concatenate([ego, rel.ravel()])
+        return np.clip(features, -FEATURE_CLIP, FEATURE_CLIP).astype(np.float32)
+
+    def pooled_occupancy(self, occupancy: np.ndarray) -> np.ndarray:
+        assert self.pool is not None
+        ps, pd = self.pool
+        n_s, n_d = self._pooled_shape
+        padded = np.zeros((n_s * ps, n_d * pd), dtype=np.float32)
+        padded[: occupancy.shape[0], : occupancy.shape[1]] = occupancy
+        return padded.reshape(n_s, ps, n_d, pd).max(axis=(1, 3))
+
+    def observation(self, observation: dict[str, np.ndarray]) -> Any:
+        vehicles = self.vehicle_features(observation)
+        if self.pool is None:
+            return vehicles
+        grid = self.pooled_occupancy(observation["occupancy"])
+        if self.as_dict:
+            return {"vehicles": vehicles, "occupancy": grid}
+        return np.concatenate([vehicles, grid.ravel()])
