@@ -36,9 +36,13 @@ class ActionMapper:
         return self.low + (a + 1.0) * 0.5 * (self.high - self.low)
 
     def to_normalized(self, physical: np.ndarray) -> np.ndarray:
-        """Normalized action of a physical input (clipped to the bounds first)."""
+        """Normalized action of a physical input (clipped to the bounds first).
+
+        Returned in float64 so that the env applies exactly this input; casting it to
+        the action space's float32 rounds the input by about 1e-7 relative.
+        """
         u = np.clip(np.asarray(physical, dtype=float), self.low, self.high)
-        return (2.0 * (u - self.low) / (self.high - self.low) - 1.0).astype(np.float32)
+        return 2.0 * (u - self.low) / (self.high - self.low) - 1.0
 
 
 def validate_action(action: object) -> np.ndarray:

@@ -10,6 +10,8 @@ negated. Nothing outside this module needs to know that.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from highway_env.road.lane import AbstractLane, CircularLane, LineType, StraightLane
 from highway_env.road.road import RoadNetwork
@@ -83,10 +85,17 @@ class RoadGeometry:
         return np.stack([s, d], axis=-1)
 
     def pose_to_highway(self, s: float, d: float, phi: float) -> tuple[np.ndarray, float]:
-        """highway-env position and heading of a vehicle at (s, d) with heading error phi."""
-        x, y = self.to_world(s, d)
-        heading = float(self.road_heading(s)) + phi
-        return np.array([x, -y]), -heading
+        """highway-env position and heading of a vehicle at (s, d) with heading error phi.
+
+        Scalar fast path of :meth:`to_world` (called for every vehicle and sub-step).
+        """
+        if self.kappa == 0.0 or s <= self.curve_start:
+            return np.array([s, -d]), -phi
+        theta = self.kappa * (s - self.curve_start)
+        radius = 1.0 / self.kappa - d
+        x = self.curve_start + radius * math.sin(theta)
+        y = 1.0 / self.kappa - radius * math.cos(theta)
+        return np.array([x, -y]), -(theta + phi)
 
     # --- highway-env network -----------------------------------------------------
     def highway_lane_id(self, lane: int) -> int:

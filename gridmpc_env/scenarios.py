@@ -19,10 +19,17 @@ def config_dir(kind: str) -> Path:
     """Folder of the shipped YAML configs of ``kind`` (scenarios, agents, benchmarks).
 
     ``configs/`` is installed as the package ``gridmpc_env.configs`` (see pyproject), so
-    this works from an editable and from a regular install alike.
+    this works from an editable and from a regular install alike; when the package is
+    imported straight from a source checkout, the checkout's ``configs/`` is used.
     """
-    root = resources.files("gridmpc_env.configs")
-    return Path(str(root.joinpath(kind)))
+    try:
+        root = Path(str(resources.files("gridmpc_env.configs")))
+    except ModuleNotFoundError:
+        root = Path(__file__).resolve().parent.parent / "configs"
+    folder = root / kind
+    if not folder.is_dir():
+        raise FileNotFoundError(f"config folder '{kind}' not found under {root}; is gridmpc installed?")
+    return folder
 
 
 def available_scenarios() -> list[str]:

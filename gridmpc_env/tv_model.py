@@ -7,6 +7,7 @@ State xi = [s, v_s, d, v_d], input u = [a_s, a_d]. The same matrices serve the e
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,10 +16,13 @@ from scipy.linalg import solve_discrete_are
 from gridmpc_env.config import LQRWeights, TVModelConfig
 
 
+@functools.cache
 def double_integrator(dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Matrices A, B of eq. 2.3 for the state [s, v_s, d, v_d] and input [a_s, a_d]."""
+    """Matrices A, B of eq. 2.3 for the state [s, v_s, d, v_d] and input [a_s, a_d] (read-only)."""
     a = np.array([[1.0, dt, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, dt], [0.0, 0.0, 0.0, 1.0]])
     b = np.array([[0.5 * dt**2, 0.0], [dt, 0.0], [0.0, 0.5 * dt**2], [0.0, dt]])
+    a.setflags(write=False)
+    b.setflags(write=False)
     return a, b
 
 
@@ -110,7 +114,5 @@ class TVDynamics:
 
     def step(self, xi: np.ndarray, u: np.ndarray, dt: float | None = None) -> np.ndarray:
         """Exact state after holding u for dt (default: one sampling period), eq. 2.11."""
-        if dt is None or dt == self.dt:
-            return self.a @ xi + self.b @ u
-        a, b = double_integrator(dt)
+        a, b = double_integrator(self.dt if dt is None else dt)
         return a @ xi + b @ u
