@@ -14,8 +14,9 @@ from gridmpc_env.vehicles import RoadFrameVehicle, TargetVehicle
 
 EGO_FEATURES = ("s", "d", "v_s", "v_d", "speed", "heading")
 """Columns of ``obs['ego']``: position [m], road-frame velocity [m/s], speed [m/s], phi [rad]."""
-TV_FEATURES = ("presence", "s", "v_s", "d", "v_d", "length", "width", "p_lk", "p_lc")
-"""Columns of ``obs['tvs']``; row i is TV i (zeros when absent or out of range)."""
+TV_FEATURES = ("presence", "s", "v_s", "d", "v_d", "length", "width", "p_lk", "p_lc", "lc_d")
+"""Columns of ``obs['tvs']``; row i is TV i (zeros when absent or out of range). ``lc_d`` is
+the centre d of the lane the LC maneuver leads to [m] (the maneuver set the EV is told)."""
 
 
 class ObservationBuilder:
@@ -36,8 +37,8 @@ class ObservationBuilder:
         width = self.geometry.width
         ego_low = np.array([-span, -width, -100.0, -100.0, 0.0, -np.pi], dtype=np.float32)
         ego_high = np.array([span, 2 * width, 100.0, 100.0, 100.0, np.pi], dtype=np.float32)
-        tv_low = np.array([0.0, -span, -100.0, -width, -100.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
-        tv_high = np.array([1.0, span, 100.0, 2 * width, 100.0, 50.0, 10.0, 1.0, 1.0], dtype=np.float32)
+        tv_low = np.array([0.0, -span, -100.0, -width, -100.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+        tv_high = np.array([1.0, span, 100.0, 2 * width, 100.0, 50.0, 10.0, 1.0, 1.0, width], dtype=np.float32)
         return spaces.Dict(
             {
                 "ego": spaces.Box(ego_low, ego_high, dtype=np.float32),
@@ -76,7 +77,8 @@ class ObservationBuilder:
         for tv, state, seen in zip(tvs, measured, visible, strict=False):
             if seen:
                 s, vs, d, vd = state
-                table[tv.index] = (1.0, s, vs, d, vd, tv.LENGTH, tv.WIDTH, tv.config.p_lk, tv.config.p_lc)
+                lc_d = self.geometry.lane_centre(tv.lc_lane)
+                table[tv.index] = (1.0, s, vs, d, vd, tv.LENGTH, tv.WIDTH, tv.config.p_lk, tv.config.p_lc, lc_d)
         window = window_around(ego.s, self.grid, self.geometry.width)
         occupancy = self.occupancy(window, table)
         return {"ego": ego_vec, "tvs": table, "occupancy": occupancy}, window

@@ -98,8 +98,8 @@ def test_observation_layout_and_info(make_env) -> None:
     obs, info = env.reset(seed=0)
     assert obs["ego"].tolist()[:3] == pytest.approx([10.0, 1.75, 26.0])
     tvs = obs["tvs"]
-    assert tvs[0].tolist() == pytest.approx([1, 40.0, 27.0, 1.75, 0.0, 5.0, 2.0, 0.8, 0.2])
-    assert tvs[1].tolist() == pytest.approx([1, 90.0, 27.0, 5.25, 0.0, 5.0, 2.0, 0.8, 0.2])
+    assert tvs[0].tolist() == pytest.approx([1, 40.0, 27.0, 1.75, 0.0, 5.0, 2.0, 0.8, 0.2, 5.25])
+    assert tvs[1].tolist() == pytest.approx([1, 90.0, 27.0, 5.25, 0.0, 5.0, 2.0, 0.8, 0.2, 1.75])
     assert not tvs[2:].any()
     grid = info["grid"]
     assert grid["shape"] == obs["occupancy"].shape
