@@ -93,3 +93,45 @@ def window_around(s_ev: float, settings: GridSettings, road_width: float) -> Gri
     n_s, n_d = window_shape(settings, road_width)
     i0, _ = localize(s_ev - settings.range_back, 0.0, settings)
     return GridWindow(int(i0), 0, n_s, n_d, settings.cell_s, settings.cell_d)
+
+
+class GridStrips(NamedTuple):
+    """One narrow window per prediction step: step h covers the global columns
+    col0[h] .. col0[h] + n_s - 1 and rows j0 .. j0 + n_d - 1.
+
+    The planner only needs the cells around the EV's predicted position at each step,
+    so it computes grids on strips instead of the whole detection window.
+    """
+
+    col0: np.ndarray
+    """Global index of each step's first column, shape (H,)."""
+    j0: int
+    n_s: int
+    n_d: int
+    cell_s: float
+    cell_d: float
+
+    @classmethod
+    def of_window(cls, window: GridWindow, steps: int) -> GridStrips:
+        """The whole window, repeated for ``steps`` steps."""
+        return cls(np.full(steps, window.i0), window.j0, window.n_s, window.n_d, window.cell_s, window.cell_d)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (len(self.col0), self.n_s, self.n_d)
+
+    @property
+    def d0(self) -> float:
+        return self.j0 * self.cell_d
+
+    def s0(self) -> np.ndarray:
+        """s of each step's first column edge, shape (H,) [m]."""
+        return self.col0 * self.cell_s
+
+    def s_edges(self) -> np.ndarray:
+        """Column borders per step, shape (H, n_s + 1) [m]."""
+        return (self.col0[:, None] + np.arange(self.n_s + 1)) * self.cell_s
+
+    def d_edges(self) -> np.ndarray:
+        """Row borders, shape (n_d + 1,) [m]."""
+        return (self.j0 + np.arange(self.n_d + 1)) * self.cell_d

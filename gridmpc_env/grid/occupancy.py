@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtr
 
-from gridmpc_env.grid.geometry import GridWindow
+from gridmpc_env.grid.geometry import GridStrips, GridWindow
+from gridmpc_env.grid.prediction import TVPrediction
 
 
 def interval_mass(lower: np.ndarray, upper: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
@@ -28,7 +29,7 @@ def interval_mass(lower: np.ndarray, upper: np.ndarray, mean: np.ndarray, std: n
 
 
 def footprint_occupancy(
-    window: GridWindow,
+    grid: GridWindow | GridStrips,
     mean_s: np.ndarray,
     mean_d: np.ndarray,
     std_s: np.ndarray,
@@ -39,14 +40,15 @@ def footprint_occupancy(
     """Per-TV occupancy probability of every window cell, exact mode.
 
     All inputs broadcast to a common batch shape B (e.g. TVs x maneuvers x steps);
-    the result has shape B + (n_s, n_d) with values in [0, 1].
+    the result has shape B + (n_s, n_d) with values in [0, 1]. On :class:`GridStrips`
+    the last batch axis is the step.
     """
     mean_s, mean_d, std_s, std_d, length, width = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (mean_s, mean_d, std_s, std_d, length, width))
     )
-    s_edges, d_edges = window.s_edges(), window.d_edges()
+    s_edges, d_edges = grid.s_edges(), grid.d_edges()
     half_l, half_w = length[..., None] / 2, width[..., None] / 2
-    p_s = interval_mass(s_edges[:-1] - half_l, s_edges[1:] + half_l, mean_s[..., None], std_s[..., None])
+    p_s = interval_mass(s_edges[..., :-1] - half_l, s_edges[..., 1:] + half_l, mean_s[..., None], std_s[..., None])
     p_d = interval_mass(d_edges[:-1] - half_w, d_edges[1:] + half_w, mean_d[..., None], std_d[..., None])
     return p_s[..., :, None] * p_d[..., None, :]
 
@@ -64,3 +66,86 @@ def combine_tvs(per_tv: np.ndarray, weights: np.ndarray | None = None) -> np.nda
         w = np.asarray(weights, dtype=float)
         total = np.tensordot(w, per_tv, axes=(list(range(w.ndim)), list(range(w.ndim))))
     return np.clip(total, 0.0, 1.0)
+
+
+THESIS_MIN_STD_CELLS = 1e-3
+"""Smallest std used by the thesis-mode pdf [cells]; Sigma_0 = 0 would divide by zero."""
+
+
+def footprint_density_thesis(
+    grid: GridWindow | GridStrips,
+    mean_s: np.ndarray,
+    mean_d: np.ndarray,
+    std_s: np.ndarray,
+    std_d: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+) -> np.ndarray:
+    """The thesis' construction (Fig. 3.2): the 2-D Gaussian pdf of eq. 3.3, in cell units,
+    with its maximum spread over the TV footprint.
+
+    A cell whose centre lies within the footprint gets the pdf's peak; outside, the pdf
+    falls off with the cell centre's distance to the footprint. Values are densities
+    [1/cell^2], not probabilities: the thesis' p_th = 15 is in these units.
+    Shapes as in :func:`footprint_occupancy`.
+    """
+    mean_s, mean_d, std_s, std_d, length, width = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (mean_s, mean_d, std_s, std_d, length, width))
+    )
+    s_edges, d_edges = grid.s_edges(), grid.d_edges()
+    s_centres = (s_edges[..., :-1] + s_edges[..., 1:]) / 2
+    d_centres = (d_edges[:-1] + d_edges[1:]) / 2
+    sig_s = np.maximum(std_s / grid.cell_s, THESIS_MIN_STD_CELLS)[..., None]
+    sig_d = np.maximum(std_d / grid.cell_d, THESIS_MIN_STD_CELLS)[..., None]
+    gap_s = np.maximum(np.abs(s_centres - mean_s[..., None]) - length[..., None] / 2, 0.0) / grid.cell_s
+    gap_d = np.maximum(np.abs(d_centres - mean_d[..., None]) - width[..., None] / 2, 0.0) / grid.cell_d
+    f_s = np.exp(-0.5 * (gap_s / sig_s) ** 2) / (np.sqrt(2 * np.pi) * sig_s)
+    f_d = np.exp(-0.5 * (gap_d / sig_d) ** 2) / (np.sqrt(2 * np.pi) * sig_d)
+    return f_s[..., :, None] * f_d[..., None, :]
+
+
+def per_tv_grids(
+    grid: GridWindow | GridStrips,
+    prediction: TVPrediction,
+    lengths: np.ndarray,
+    widths: np.ndarray,
+    mode: str = "exact",
+) -> np.ndarray:
+    """Occupancy of every TV, maneuver and step, shape (n_tv, n_m, H + 1, n_s, n_d).
+
+    On :class:`GridStrips` the strips must hold one strip per prediction step (H + 1).
+    """
+    build = footprint_occupancy if mode == "exact" else footprint_density_thesis
+    mean = prediction.mean
+    return build(
+        grid,
+        mean[..., 0],
+        mean[..., 2],
+        prediction.std_s[None, None, :],
+        prediction.std_d[None, None, :],
+        np.asarray(lengths, dtype=float)[:, None, None],
+        np.asarray(widths, dtype=float)[:, None, None],
+    )
+
+
+def probabilistic_grid(
+    grid: GridWindow | GridStrips,
+    prediction: TVPrediction,
+    lengths: np.ndarray,
+    widths: np.ndarray,
+    mode: str = "exact",
+) -> np.ndarray:
+    """The POG of every step, shape (H + 1, n_s, n_d): TVs summed (eq. 3.9), maneuvers
+    weighted by their probabilities (eq. 3.10). Exact mode clips to [0, 1]; thesis mode
+    keeps the densities."""
+    n_steps = prediction.mean.shape[2]
+    if prediction.mean.shape[0] == 0:
+        return np.zeros((n_steps, grid.n_s, grid.n_d))
+    grids = per_tv_grids(grid, prediction, lengths, widths, mode)
+    total = np.einsum("tm,tmhij->hij", prediction.weights, grids)
+    return np.clip(total, 0.0, 1.0) if mode == "exact" else total
+
+
+def binary_grid(pog: np.ndarray, p_threshold: float) -> np.ndarray:
+    """The BOG of eq. 3.11: True (occupied, inadmissible) where p >= p_th."""
+    return pog >= p_threshold

@@ -1,0 +1,77 @@
+"""Worst-case TV occupancy for the FMPC (thesis 3.3, eq. 3.14-3.18).
+
+Because the TV model decouples, the reachable set of the CoG at every step is a box:
+its upper corner comes from the worst initial state xi_hat + w_max driven by u_max,
+its lower corner from xi_hat - w_max driven by u_min (the thesis' four worst initial
+states pair these per axis). Each extreme trajectory respects the velocity limits the
+env enforces, and both the position and the velocity update are monotone in the
+previous velocity, so every admissible trajectory stays between them.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gridmpc_env.grid.geometry import GridStrips, GridWindow
+
+if TYPE_CHECKING:  # tv_model imports config, which imports this package
+    from gridmpc_env.tv_model import TVDynamics
+
+
+def extreme_trajectory(xi0: np.ndarray, accel: np.ndarray, dynamics: TVDynamics, horizon: int) -> np.ndarray:
+    """States under the constant extreme acceleration ``accel`` [a_s, a_d], clipped so that
+    the velocities stay within their limits, shape (n, H + 1, 4)."""
+    out = np.empty((xi0.shape[0], horizon + 1, 4))
+    xi = xi0.astype(float)
+    out[:, 0] = xi
+    for h in range(horizon):
+        low, high = dynamics.input_bounds(xi)
+        u = np.clip(accel, low, high)
+        xi = xi @ dynamics.a.T + u @ dynamics.b.T
+        out[:, h + 1] = xi
+    return out
+
+
+def reachable_boxes(
+    states: np.ndarray, dynamics: TVDynamics, horizon: int, w_max: np.ndarray | None = None
+) -> np.ndarray:
+    """Box of every TV's reachable CoG per step (eq. 3.14-3.15).
+
+    Args:
+        states: observed TV states [s, v_s, d, v_d], shape (n, 4).
+        dynamics: the TV model with its bounds (thesis Assumption 5).
+        horizon: number of steps H.
+        w_max: worst measurement error on [s, v_s, d, v_d] (eq. 3.15); zeros if None.
+
+    Returns:
+        Shape (n, H + 1, 2, 2): ``[..., 0, :]`` = (s_min, s_max), ``[..., 1, :]`` = (d_min, d_max).
+    """
+    w = np.zeros(4) if w_max is None else np.asarray(w_max, dtype=float)
+    upper = extreme_trajectory(states + w, dynamics.u_max, dynamics, horizon)
+    lower = extreme_trajectory(states - w, dynamics.u_min, dynamics, horizon)
+    boxes = np.empty((states.shape[0], horizon + 1, 2, 2))
+    boxes[..., 0, 0], boxes[..., 0, 1] = lower[..., 0], upper[..., 0]
+    boxes[..., 1, 0], boxes[..., 1, 1] = lower[..., 2], upper[..., 2]
+    return boxes
+
+
+def worst_case_grid(
+    grid: GridWindow | GridStrips, boxes: np.ndarray, lengths: np.ndarray, widths: np.ndarray
+) -> np.ndarray:
+    """Binary grid per step (eq. 3.17-3.18): a cell is occupied if it touches any TV's
+    reachable box extended by half the TV's dimensions (Fig. 3.5). Shape (H + 1, n_s, n_d);
+    on :class:`GridStrips`, one strip per step."""
+    n_steps = boxes.shape[1]
+    if boxes.shape[0] == 0:
+        return np.zeros((n_steps, grid.n_s, grid.n_d), dtype=bool)
+    half_l = np.asarray(lengths, dtype=float)[:, None] / 2
+    half_w = np.asarray(widths, dtype=float)[:, None] / 2
+    s_lo, s_hi = boxes[..., 0, 0] - half_l, boxes[..., 0, 1] + half_l
+    d_lo, d_hi = boxes[..., 1, 0] - half_w, boxes[..., 1, 1] + half_w
+    s_edges, d_edges = grid.s_edges(), grid.d_edges()
+    # Touching counts as occupied: the failsafe must over-approximate.
+    hit_s = (s_edges[..., :-1] <= s_hi[..., None]) & (s_edges[..., 1:] >= s_lo[..., None])  # (n, H+1, n_s)
+    hit_d = (d_edges[:-1] <= d_hi[..., None]) & (d_edges[1:] >= d_lo[..., None])  # (n, H+1, n_d)
+    return np.any(hit_s[..., :, None] & hit_d[..., None, :], axis=0)
