@@ -104,6 +104,39 @@ class TVDynamics:
         low, high = self.input_bounds(xi)
         return np.clip(self.k @ (xi - xi_ref) + noise, low, high)
 
+    def rollout(
+        self,
+        xi0: np.ndarray,
+        horizon: int,
+        references: np.ndarray | None = None,
+        bias: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Noise-free trajectories of a batch of TVs, shape (B, H + 1, 4).
+
+        Row b applies u = clip(K (xi - references[b]) + bias[b]) with the bounds of
+        :meth:`input_bounds`; a row without a reference (NaN) applies only its bias, e.g.
+        u_max for a worst-case trajectory. One loop over the horizon serves the whole batch.
+        """
+        xi = np.array(xi0, dtype=float)
+        n = xi.shape[0]
+        refs = np.full((n, 4), np.nan) if references is None else np.asarray(references, dtype=float)
+        with_feedback = ~np.isnan(refs[:, 0])
+        refs = np.where(with_feedback[:, None], refs, 0.0)
+        gain = self.k[None] * with_feedback[:, None, None]  # (B, 2, 4)
+        u_bias = np.zeros((n, 2)) if bias is None else np.asarray(bias, dtype=float)
+        out = np.empty((n, horizon + 1, 4))
+        out[:, 0] = xi
+        at, bt = self.a.T, self.b.T
+        for h in range(horizon):
+            v = xi[:, 1::2]
+            low = np.maximum(self.u_min, (self.v_min - v) / self.dt)
+            high = np.minimum(self.u_max, (self.v_max - v) / self.dt)
+            u = np.einsum("bij,bj->bi", gain, xi - refs) + u_bias
+            u = np.minimum(np.maximum(u, np.minimum(low, high)), high)
+            xi = xi @ at + u @ bt
+            out[:, h + 1] = xi
+        return out
+
     def sample_noise(self, rng: np.random.Generator) -> np.ndarray:
         """Acceleration noise w ~ N(0, diag(std^2)) truncated at +-w_max (by redrawing)."""
         w = rng.standard_normal(2) * self.noise_std

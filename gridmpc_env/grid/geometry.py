@@ -72,6 +72,17 @@ class GridWindow(NamedTuple):
         """Cell borders along d, shape (n_d + 1,) [m]."""
         return (self.j0 + np.arange(self.n_d + 1)) * self.cell_d
 
+    def cell_of(self, s: float | np.ndarray, d: float | np.ndarray, settings: GridSettings) -> tuple[np.ndarray, ...]:
+        """Window-local indices (k, l) of road-frame points and whether they lie inside.
+
+        Points outside the window get inside = False; their indices are not wrapped or
+        clipped, so they can never be mistaken for a cell of the window.
+        """
+        i, j = localize(s, d, settings)
+        k, m = i - self.i0, j - self.j0
+        inside = (k >= 0) & (k < self.n_s) & (m >= 0) & (m < self.n_d)
+        return k, m, inside
+
     def as_info(self) -> dict[str, float | tuple[int, int]]:
         """The geometry a user needs to map a cell back to the road (env ``info['grid']``)."""
         return {"s0": self.s0, "d0": self.d0, "cell_s": self.cell_s, "cell_d": self.cell_d, "shape": self.shape}

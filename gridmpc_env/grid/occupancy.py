@@ -43,6 +43,21 @@ def footprint_occupancy(
     the result has shape B + (n_s, n_d) with values in [0, 1]. On :class:`GridStrips`
     the last batch axis is the step.
     """
+    p_s, p_d = occupancy_factors(grid, mean_s, mean_d, std_s, std_d, length, width)
+    return p_s[..., :, None] * p_d[..., None, :]
+
+
+def occupancy_factors(
+    grid: GridWindow | GridStrips,
+    mean_s: np.ndarray,
+    mean_d: np.ndarray,
+    std_s: np.ndarray,
+    std_d: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The separable factors of :func:`footprint_occupancy`: P(overlap along s) per column,
+    shape B + (n_s,), and along d per row, B + (n_d,); the cell value is their product."""
     mean_s, mean_d, std_s, std_d, length, width = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (mean_s, mean_d, std_s, std_d, length, width))
     )
@@ -50,7 +65,7 @@ def footprint_occupancy(
     half_l, half_w = length[..., None] / 2, width[..., None] / 2
     p_s = interval_mass(s_edges[..., :-1] - half_l, s_edges[..., 1:] + half_l, mean_s[..., None], std_s[..., None])
     p_d = interval_mass(d_edges[:-1] - half_w, d_edges[1:] + half_w, mean_d[..., None], std_d[..., None])
-    return p_s[..., :, None] * p_d[..., None, :]
+    return p_s, p_d
 
 
 def combine_tvs(per_tv: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
@@ -89,6 +104,20 @@ def footprint_density_thesis(
     [1/cell^2], not probabilities: the thesis' p_th = 15 is in these units.
     Shapes as in :func:`footprint_occupancy`.
     """
+    f_s, f_d = density_factors_thesis(grid, mean_s, mean_d, std_s, std_d, length, width)
+    return f_s[..., :, None] * f_d[..., None, :]
+
+
+def density_factors_thesis(
+    grid: GridWindow | GridStrips,
+    mean_s: np.ndarray,
+    mean_d: np.ndarray,
+    std_s: np.ndarray,
+    std_d: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The separable factors of :func:`footprint_density_thesis` (diagonal covariance)."""
     mean_s, mean_d, std_s, std_d, length, width = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (mean_s, mean_d, std_s, std_d, length, width))
     )
@@ -101,7 +130,21 @@ def footprint_density_thesis(
     gap_d = np.maximum(np.abs(d_centres - mean_d[..., None]) - width[..., None] / 2, 0.0) / grid.cell_d
     f_s = np.exp(-0.5 * (gap_s / sig_s) ** 2) / (np.sqrt(2 * np.pi) * sig_s)
     f_d = np.exp(-0.5 * (gap_d / sig_d) ** 2) / (np.sqrt(2 * np.pi) * sig_d)
-    return f_s[..., :, None] * f_d[..., None, :]
+    return f_s, f_d
+
+
+def _factors(grid, prediction: TVPrediction, lengths, widths, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    build = occupancy_factors if mode == "exact" else density_factors_thesis
+    mean = prediction.mean
+    return build(
+        grid,
+        mean[..., 0],
+        mean[..., 2],
+        prediction.std_s[None, None, :],
+        prediction.std_d[None, None, :],
+        np.asarray(lengths, dtype=float)[:, None, None],
+        np.asarray(widths, dtype=float)[:, None, None],
+    )
 
 
 def per_tv_grids(
@@ -115,17 +158,8 @@ def per_tv_grids(
 
     On :class:`GridStrips` the strips must hold one strip per prediction step (H + 1).
     """
-    build = footprint_occupancy if mode == "exact" else footprint_density_thesis
-    mean = prediction.mean
-    return build(
-        grid,
-        mean[..., 0],
-        mean[..., 2],
-        prediction.std_s[None, None, :],
-        prediction.std_d[None, None, :],
-        np.asarray(lengths, dtype=float)[:, None, None],
-        np.asarray(widths, dtype=float)[:, None, None],
-    )
+    f_s, f_d = _factors(grid, prediction, lengths, widths, mode)
+    return f_s[..., :, None] * f_d[..., None, :]
 
 
 def probabilistic_grid(
@@ -137,12 +171,14 @@ def probabilistic_grid(
 ) -> np.ndarray:
     """The POG of every step, shape (H + 1, n_s, n_d): TVs summed (eq. 3.9), maneuvers
     weighted by their probabilities (eq. 3.10). Exact mode clips to [0, 1]; thesis mode
-    keeps the densities."""
+    keeps the densities. Each per-TV grid is an outer product, so the weighted sum is one
+    batched matrix product over (TV, maneuver) per step."""
     n_steps = prediction.mean.shape[2]
     if prediction.mean.shape[0] == 0:
         return np.zeros((n_steps, grid.n_s, grid.n_d))
-    grids = per_tv_grids(grid, prediction, lengths, widths, mode)
-    total = np.einsum("tm,tmhij->hij", prediction.weights, grids)
+    f_s, f_d = _factors(grid, prediction, lengths, widths, mode)
+    weighted = f_s * prediction.weights[:, :, None, None]
+    total = np.einsum("tmhi,tmhj->hij", weighted, f_d, optimize=True)
     return np.clip(total, 0.0, 1.0) if mode == "exact" else total
 
 

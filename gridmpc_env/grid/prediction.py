@@ -87,13 +87,6 @@ def predict_tvs(
         sigma0: initial covariance (4, 4), e.g. the measurement noise.
     """
     n_tv, n_m = references.shape[:2]
-    mean = np.empty((n_tv, n_m, horizon + 1, 4))
-    xi = np.broadcast_to(states[:, None, :], (n_tv, n_m, 4)).astype(float)
-    mean[:, :, 0] = xi
-    for h in range(horizon):
-        u = (xi - references) @ dynamics.k.T
-        low, high = dynamics.input_bounds(xi)
-        u = np.clip(u, low, high)
-        xi = xi @ dynamics.a.T + u @ dynamics.b.T
-        mean[:, :, h + 1] = xi
+    starts = np.repeat(np.asarray(states, dtype=float), n_m, axis=0)
+    mean = dynamics.rollout(starts, horizon, references.reshape(-1, 4)).reshape(n_tv, n_m, horizon + 1, 4)
     return TVPrediction(mean, covariance_sequence(dynamics, horizon, sigma0), np.asarray(weights, dtype=float))

@@ -14,17 +14,18 @@ For every prediction step h, around the EV's predicted position (s_h, d_h):
    row (or the run nearest to it); m1, m2 start at the rear corners.
 4. / 5. m1 moves down (to the right) and m2 up (to the left) along the rear column for
    as long as their lines to e1 and e2 stay free, at most to the road edge.
-6. The vertices h1..h4 are the outer edges of the cells m1, e1, e2, m2: a trapezoid
-   with vertical sides, convex by construction.
+6. The vertices h1..h4 are the centres of the cells m1, e1, e2, m2: a trapezoid with
+   vertical sides, convex by construction.
 
 Choices the thesis leaves open, made here and tested:
-- The thesis checks lines only, so a thin obstacle could still poke into the
-  trapezoid between them. Every region is therefore verified against every occupied
-  cell (separating-axis test of the polygon against the cell's rectangle). If the
-  trapezoid touches one, m1/m2 fall back to the rear corners; if it still does, the
-  region becomes the largest rectangle of fully free rows across the columns from
-  rear to front that holds the EV's corner rows. No region exists (``valid`` False)
-  when the EV's own rows are blocked.
+- Bresenham picks the cells nearest to a line, not all cells it crosses, and the thesis
+  checks lines only, so a polygon edge can clip the corner of an occupied cell and a
+  small obstacle could sit between the lines. Every region is therefore verified
+  against every occupied cell (separating-axis test of the polygon against the cell's
+  rectangle). A trapezoid that touches one has its lower and / or upper edge pulled in
+  by up to REPAIR_ROWS rows, or its rear vertices put back at the rear corners; failing
+  those, the region is the largest rectangle of free cells around the EV's footprint.
+  No region exists (``valid`` False) when the EV's own cell is occupied.
 - Regions must contain the EV's predicted cell; a trapezoid that does not (its free
   front run lies beside the EV) is replaced by the rectangle as well.
 - The EV footprint is handled by :meth:`Regions.centre_b`: the EV's centre must lie in
@@ -159,71 +160,77 @@ def admissible_regions(
     s_rear = s0 + i_rear * strips.cell_s
     s_front = s0 + (i_front + 1) * strips.cell_s
     vertices = _trapezoid(strips, s_rear, s_front, m1, e1, e2, m2)
-    a, b = half_spaces(vertices)
+    a, b = trapezoid_half_spaces(vertices)
     centre = np.stack([s0 + (i_ev + 0.5) * strips.cell_s, strips.d0 + (j_ev + 0.5) * strips.cell_d], -1)
     kind = np.where(has_front, "thesis", "none").astype(object)
     valid = has_front.copy()
 
-    ok = _clear(occupied, strips, a, b, i_rear, i_front) & _inside(a, b, centre)
-    for h in np.flatnonzero(~ok & free[steps, i_ev, j_ev]):  # repair only the steps that need it
-        found = _repair(
-            occupied[h],
-            strips,
-            s0[h],
-            (i_rear[h], i_front[h]),
-            (i_ev0[h], i_ev1[h]),
-            (j_r1[h], j_r2[h]),
-            (m1[h], e1[h], e2[h], m2[h]) if has_front[h] else None,
-            centre[h],
-        )
-        if found is None:
-            valid[h], kind[h] = False, "none"
-        else:
-            vertices[h], kind[h] = found
-            a[h], b[h] = half_spaces(vertices[h])
-            valid[h] = True
+    edges = boundary_cells(occupied)
+    ok = _clear(edges, strips, steps, a, b, i_rear, i_front) & _inside(a, b, centre)
+    bad = np.flatnonzero(~ok & free[steps, i_ev, j_ev])
+    if bad.size:  # repair the steps whose trapezoid clips a cell or misses the EV
+        fixed, fix_vertices, fix_kind = _repair(
+            occupied, edges, strips, bad, (s_rear, s_front), (m1, e1, e2, m2), (j_r1, j_r2), has_front, centre,
+            (i_rear, i_front, i_ev0, i_ev1),
+        )  # fmt: skip
+        vertices[bad], kind[bad], valid[bad] = fix_vertices, fix_kind, fixed
+        a[bad], b[bad] = trapezoid_half_spaces(fix_vertices)
     valid &= free[steps, i_ev, j_ev]  # the EV's own cell must be free for any region to exist
     kind[~valid] = "none"
     return Regions(valid, vertices, a, b, kind.astype(str))
 
 
-def _repair(occupied_h, strips, s0, cols, ev_cols, corner_rows, rows, centre):
-    """Fix a step whose trapezoid touches an occupied cell or misses the EV's cell: pull in
-    its lower / upper edge a row at a time on the side of the offending cells (at most 4
-    times), then try the rear corners as m1 / m2, then the free rectangle.
-    Returns (vertices, kind) or None."""
-    i_rear, i_front = cols
-    s_rear = s0 + i_rear * strips.cell_s
-    s_front = s0 + (i_front + 1) * strips.cell_s
+REPAIR_ROWS = 2
+"""A clipping trapezoid's lower / upper edge is pulled in by up to this many rows."""
 
-    def check(vertices: np.ndarray) -> tuple[bool, bool, bool]:
-        ah, bh = half_spaces(vertices)
-        clear, below, above = _clearance(occupied_h, strips, s0, ah, bh, i_rear, i_front)
-        inside = bool(np.all(ah @ centre <= bh + _EPS))
-        return clear and inside, below, above
 
-    if rows is not None:
-        m1, e1, e2, m2 = rows
-        for _ in range(4):
-            vertices = _trapezoid(strips, s_rear, s_front, m1, e1, e2, m2)
-            ok, below, above = check(vertices)
-            if ok:
-                return vertices, "thesis"
-            if not (below or above):
-                break  # clear of cells but beside the EV: pulling edges in cannot help
-            if below:
-                e1, m1 = e1 + 1, min(m1 + 1, corner_rows[0])
-            if above:
-                e2, m2 = e2 - 1, max(m2 - 1, corner_rows[1])
-            if e1 > e2:
-                break
-        corners = _trapezoid(strips, s_rear, s_front, corner_rows[0], rows[1], rows[2], corner_rows[1])
-        if check(corners)[0]:
-            return corners, "corners"
-    rect = _rectangle(occupied_h, strips, s0, cols, ev_cols, corner_rows)
-    if rect is not None and check(rect)[0]:
-        return rect, "rectangle"
-    return None
+def _repair(occupied, edges, strips, bad, s_edges, rows, corner_rows, has_front, centre, cols):
+    """Fix the steps ``bad`` whose trapezoid touches an occupied cell or misses the EV's
+    cell. Candidates, in order of preference, all checked in one batch: the trapezoid with
+    its lower and / or upper edge pulled in by 1..REPAIR_ROWS rows (m1, m2 never past the
+    EV's corner rows), then with m1, m2 at the rear corners; failing those, the largest
+    free rectangle. Returns (valid, vertices, kind) for the steps ``bad``."""
+    m1, e1, e2, m2 = (x[bad] for x in rows)
+    j_r1, j_r2 = (x[bad] for x in corner_rows)
+    s_rear, s_front = (x[bad] for x in s_edges)
+    shifts = [(k, 0) for k in range(1, REPAIR_ROWS + 1)] + [(0, k) for k in range(1, REPAIR_ROWS + 1)]
+    shifts += [(k, k) for k in range(1, REPAIR_ROWS + 1)]
+    kb = np.array([k for k, _ in shifts] + [0])[:, None]
+    kt = np.array([k for _, k in shifts] + [0])[:, None]
+    corner = np.zeros(kb.shape, dtype=bool)
+    corner[-1] = True
+    c_m1 = np.where(corner, j_r1, np.minimum(m1 + kb, j_r1))
+    c_m2 = np.where(corner, j_r2, np.maximum(m2 - kt, j_r2))
+    c_e1, c_e2 = e1 + kb, e2 - kt  # (n_candidates, n_bad)
+    cand = _trapezoid(strips, s_rear, s_front, c_m1, c_e1, c_e2, c_m2).reshape(-1, 4, 2)
+    ca, cb = trapezoid_half_spaces(cand)
+    n_c = kb.shape[0]
+    h = np.tile(bad, n_c)
+    i_rear, i_front, i_ev0, i_ev1 = cols
+    good = (
+        (c_e1 <= c_e2).ravel()
+        & np.tile(has_front[bad], n_c)
+        & _clear(edges, strips, h, ca, cb, i_rear[h], i_front[h])
+        & _inside(ca, cb, centre[h])
+    ).reshape(n_c, -1)
+    first = good.argmax(axis=0)
+    found = good.any(axis=0)
+    vertices = cand.reshape(n_c, -1, 4, 2)[first, np.arange(bad.size)]
+    kind = np.where(first == n_c - 1, "corners", "thesis").astype(object)
+    s0 = strips.s0()
+    for n in np.flatnonzero(~found):  # last resort, step by step: the free rectangle
+        hb = bad[n]
+        rect = _rectangle(
+            occupied[hb], strips, s0[hb], (i_rear[hb], i_front[hb]), (i_ev0[hb], i_ev1[hb]), (j_r1[n], j_r2[n])
+        )
+        if rect is not None:
+            ra, rb = trapezoid_half_spaces(rect)
+            one = np.array([hb])
+            clear = _clear(edges, strips, one, ra[None], rb[None], i_rear[one], i_front[one])[0]
+            if clear and _inside(ra[None], rb[None], centre[one])[0]:
+                vertices[n], kind[n], found[n] = rect, "rectangle", True
+    kind[~found] = "none"
+    return found, vertices, kind
 
 
 def _rectangle(occupied_h, strips, s0, cols, ev_cols, corner_rows) -> np.ndarray | None:
@@ -244,7 +251,8 @@ def _rectangle(occupied_h, strips, s0, cols, ev_cols, corner_rows) -> np.ndarray
     rows_free = ~occupied_h[rear : front + 1].any(axis=0)
     low, high = _run_around(rows_free[None], np.array([j_r1]), anchored=True)
     s_rear, s_front = s0 + rear * strips.cell_s, s0 + (front + 1) * strips.cell_s
-    return _trapezoid(strips, s_rear, s_front, low[0], low[0], high[0], high[0])
+    d_low, d_high = strips.d0 + low[0] * strips.cell_d, strips.d0 + (high[0] + 1) * strips.cell_d
+    return _polygon(s_rear, s_front, d_low, d_low, d_high, d_high)
 
 
 def _run_around(mask: np.ndarray, anchor: np.ndarray, anchored: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -264,53 +272,101 @@ def _run_around(mask: np.ndarray, anchor: np.ndarray, anchored: bool = False) ->
 
 
 def _trapezoid(strips, s_rear, s_front, m1, e1, e2, m2) -> np.ndarray:
-    """Vertices (rear-right, front-right, front-left, rear-left) on the outer cell edges."""
-    d0, c = strips.d0, strips.cell_d
+    """Vertices (rear-right, front-right, front-left, rear-left) at the centres of the
+    cells m1, e1, e2, m2 in the rear / front column (the cells h1..h4 of Fig. 3.13); a
+    vertex in the first or last row sits on the road edge instead, which no cell beyond
+    can clip."""
+    d0, c, top = strips.d0, strips.cell_d, strips.n_d - 1
+    half = strips.cell_s / 2
+
+    def low(j):  # lower vertices m1, e1
+        j = np.asarray(j)
+        return d0 + np.where(j == 0, 0.0, (j + 0.5) * c)
+
+    def high(j):  # upper vertices e2, m2
+        j = np.asarray(j)
+        return d0 + np.where(j == top, (top + 1) * c, (j + 0.5) * c)
+
+    return _polygon(s_rear + half, s_front - half, low(m1), low(e1), high(e2), high(m2))
+
+
+def _polygon(s_rear, s_front, d_m1, d_e1, d_e2, d_m2) -> np.ndarray:
     return np.stack(
         [
-            np.stack(np.broadcast_arrays(s_rear, d0 + np.asarray(m1) * c), -1),
-            np.stack(np.broadcast_arrays(s_front, d0 + np.asarray(e1) * c), -1),
-            np.stack(np.broadcast_arrays(s_front, d0 + (np.asarray(e2) + 1) * c), -1),
-            np.stack(np.broadcast_arrays(s_rear, d0 + (np.asarray(m2) + 1) * c), -1),
+            np.stack(np.broadcast_arrays(s_rear, d_m1), -1),
+            np.stack(np.broadcast_arrays(s_front, d_e1), -1),
+            np.stack(np.broadcast_arrays(s_front, d_e2), -1),
+            np.stack(np.broadcast_arrays(s_rear, d_m2), -1),
         ],
         axis=-2,
     ).astype(float)
 
 
-def _clear(occupied, strips, a, b, i_rear, i_front) -> np.ndarray:
-    """Per step: no occupied cell between the rear and the front column overlaps the
-    polygon (separating axes: the polygon's edge normals; its vertical edges lie on the
-    column borders and its extent in d on row borders)."""
-    h, i, j = np.nonzero(occupied)
-    keep = (i >= i_rear[h]) & (i <= i_front[h])
-    h, i, j = h[keep], i[keep], j[keep]
-    clear = np.ones(occupied.shape[0], dtype=bool)
-    if h.size == 0:
+def trapezoid_half_spaces(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half-spaces of trapezoids with vertical rear and front edges, (..., 4, 2), (..., 4).
+
+    Unlike :func:`half_spaces` this stays defined when the front or rear edge has zero
+    length (a single free cell): those edges' normals are (1, 0) and (-1, 0) by shape.
+    """
+    a, b = half_spaces_safe(vertices)
+    a[..., 1, :] = (1.0, 0.0)
+    a[..., 3, :] = (-1.0, 0.0)
+    b[..., 1] = vertices[..., 1, 0]
+    b[..., 3] = -vertices[..., 0, 0]
+    return a, b
+
+
+def half_spaces_safe(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    edge = np.roll(vertices, -1, axis=-2) - vertices
+    normal = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
+    length = np.linalg.norm(normal, axis=-1, keepdims=True)
+    normal = normal / np.where(length > 0, length, 1.0)
+    return normal, np.einsum("...kc,...kc->...k", normal, vertices)
+
+
+def boundary_cells(occupied: np.ndarray) -> np.ndarray:
+    """Occupied cells with a free 4-neighbour (cells past the grid's border count as free).
+
+    A convex region that holds a free cell and overlaps an occupied one must cross from
+    free to occupied, and the occupied cell where it does has a free 4-neighbour (also
+    when it crosses at a corner). Checking these cells is enough, and far fewer.
+    """
+    inner = occupied.copy()
+    inner[:, 1:, :] &= occupied[:, :-1, :]
+    inner[:, :-1, :] &= occupied[:, 1:, :]
+    inner[:, :, 1:] &= occupied[:, :, :-1]
+    inner[:, :, :-1] &= occupied[:, :, 1:]
+    inner[:, 0, :] = inner[:, -1, :] = False
+    inner[:, :, 0] = inner[:, :, -1] = False
+    return occupied & ~inner
+
+
+def _clear(occupied, strips, h_of, a, b, i_rear, i_front) -> np.ndarray:
+    """Per polygon p (drawn on step ``h_of[p]``): no occupied cell of that step between
+    the rear and the front column overlaps it (pass :func:`boundary_cells` for speed).
+    Separating axes: the polygon's edge normals (its vertical edges lie on column
+    borders, its extent in d within the rows)."""
+    hs, ii, jj = np.nonzero(occupied)
+    clear = np.ones(len(h_of), dtype=bool)
+    if hs.size == 0:
         return clear
-    cs = strips.s0()[h] + (i + 0.5) * strips.cell_s
+    # Pair every polygon with the occupied cells of its step (nonzero lists them by step).
+    starts = np.searchsorted(hs, h_of)
+    counts = np.searchsorted(hs, h_of, side="right") - starts
+    poly = np.repeat(np.arange(len(h_of)), counts)
+    cell = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+    i, j = ii[cell], jj[cell]
+    keep = (i >= i_rear[poly]) & (i <= i_front[poly])
+    poly, i, j = poly[keep], i[keep], j[keep]
+    if poly.size == 0:
+        return clear
+    cs = strips.s0()[h_of[poly]] + (i + 0.5) * strips.cell_s
     cd = strips.d0 + (j + 0.5) * strips.cell_d
-    reach = np.abs(a) @ np.array([strips.cell_s / 2, strips.cell_d / 2])  # (H, 4)
-    proj = a[h, :, 0] * cs[:, None] + a[h, :, 1] * cd[:, None]
-    hit = ~np.any(proj - reach[h] >= b[h] - _EPS, axis=1)
-    clear[h[hit]] = False
+    reach = np.abs(a) @ np.array([strips.cell_s / 2, strips.cell_d / 2])  # (P, 4)
+    proj = a[poly, :, 0] * cs[:, None] + a[poly, :, 1] * cd[:, None]
+    hit = ~np.any(proj - reach[poly] >= b[poly] - _EPS, axis=1)
+    clear[poly[hit]] = False
     return clear
-
-
-def _clearance(occupied_h, strips, s0, a, b, i_rear, i_front) -> tuple[bool, bool, bool]:
-    """Whether the trapezoid (a, b) is clear of occupied cells in columns [i_rear, i_front],
-    and whether an offending cell is nearest to its lower edge / its upper edge."""
-    ii, jj = np.nonzero(occupied_h[i_rear : i_front + 1])
-    if ii.size == 0:
-        return True, False, False
-    cs = s0 + (i_rear + ii + 0.5) * strips.cell_s
-    cd = strips.d0 + (jj + 0.5) * strips.cell_d
-    reach = np.abs(a) @ np.array([strips.cell_s / 2, strips.cell_d / 2])
-    margin = a[None, :, 0] * cs[:, None] + a[None, :, 1] * cd[:, None] - reach - b  # >= 0: edge separates
-    hit = ~np.any(margin >= -_EPS, axis=1)
-    if not hit.any():
-        return True, False, False
-    lower = margin[hit, 0] >= margin[hit, 2]  # edge 0 runs along the bottom, edge 2 along the top
-    return False, bool(lower.any()), bool((~lower).any())
 
 
 def _inside(a: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -46,3 +46,17 @@ class GridSettings:
         )
         if self.mode == "exact":
             check(self.p_threshold <= 1.0, "p_threshold", f"is a probability in (0, 1], got {self.p_threshold}")
+
+
+@dataclass(frozen=True)
+class RegionSettings:
+    """Where each step's admissible region is built (thesis 3.4.2, DESIGN.md section 4 note 1)."""
+
+    rear_margin: float = 1.0
+    """Rear column this far behind the EV's predicted rear [m]."""
+    front_margin: float = 2.0
+    """Front column one step of travel plus this far ahead of the EV's predicted front [m]."""
+
+    def __post_init__(self) -> None:
+        check(self.rear_margin >= 0, "rear_margin", f"must be >= 0 m, got {self.rear_margin}")
+        check(self.front_margin >= 0, "front_margin", f"must be >= 0 m, got {self.front_margin}")

@@ -20,20 +20,6 @@ if TYPE_CHECKING:  # tv_model imports config, which imports this package
     from gridmpc_env.tv_model import TVDynamics
 
 
-def extreme_trajectory(xi0: np.ndarray, accel: np.ndarray, dynamics: TVDynamics, horizon: int) -> np.ndarray:
-    """States under the constant extreme acceleration ``accel`` [a_s, a_d], clipped so that
-    the velocities stay within their limits, shape (n, H + 1, 4)."""
-    out = np.empty((xi0.shape[0], horizon + 1, 4))
-    xi = xi0.astype(float)
-    out[:, 0] = xi
-    for h in range(horizon):
-        low, high = dynamics.input_bounds(xi)
-        u = np.clip(accel, low, high)
-        xi = xi @ dynamics.a.T + u @ dynamics.b.T
-        out[:, h + 1] = xi
-    return out
-
-
 def reachable_boxes(
     states: np.ndarray, dynamics: TVDynamics, horizon: int, w_max: np.ndarray | None = None
 ) -> np.ndarray:
@@ -48,13 +34,32 @@ def reachable_boxes(
     Returns:
         Shape (n, H + 1, 2, 2): ``[..., 0, :]`` = (s_min, s_max), ``[..., 1, :]`` = (d_min, d_max).
     """
+    return boxes_from_extremes(*extreme_trajectories(states, dynamics, horizon, w_max))
+
+
+def extreme_starts(states: np.ndarray, dynamics: TVDynamics, w_max: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Start states and accelerations of the upper and lower extreme trajectories, (2n, 4), (2n, 2)."""
     w = np.zeros(4) if w_max is None else np.asarray(w_max, dtype=float)
-    upper = extreme_trajectory(states + w, dynamics.u_max, dynamics, horizon)
-    lower = extreme_trajectory(states - w, dynamics.u_min, dynamics, horizon)
-    boxes = np.empty((states.shape[0], horizon + 1, 2, 2))
-    boxes[..., 0, 0], boxes[..., 0, 1] = lower[..., 0], upper[..., 0]
-    boxes[..., 1, 0], boxes[..., 1, 1] = lower[..., 2], upper[..., 2]
-    return boxes
+    n = states.shape[0]
+    starts = np.concatenate([states + w, states - w])
+    accel = np.concatenate([np.tile(dynamics.u_max, (n, 1)), np.tile(dynamics.u_min, (n, 1))])
+    return starts, accel
+
+
+def extreme_trajectories(
+    states: np.ndarray, dynamics: TVDynamics, horizon: int, w_max: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Upper and lower extreme trajectories (u_max from xi + w_max, u_min from xi - w_max,
+    velocity limits respected), each (n, H + 1, 4)."""
+    starts, accel = extreme_starts(states, dynamics, w_max)
+    both = dynamics.rollout(starts, horizon, bias=accel)
+    n = states.shape[0]
+    return both[:n], both[n:]
+
+
+def boxes_from_extremes(upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """(n, H + 1, 2, 2) boxes [[s_min, s_max], [d_min, d_max]] from the extreme trajectories."""
+    return np.stack([lower[..., [0, 2]], upper[..., [0, 2]]], axis=-1)
 
 
 def worst_case_grid(
@@ -74,4 +79,6 @@ def worst_case_grid(
     # Touching counts as occupied: the failsafe must over-approximate.
     hit_s = (s_edges[..., :-1] <= s_hi[..., None]) & (s_edges[..., 1:] >= s_lo[..., None])  # (n, H+1, n_s)
     hit_d = (d_edges[:-1] <= d_hi[..., None]) & (d_edges[1:] >= d_lo[..., None])  # (n, H+1, n_d)
-    return np.any(hit_s[..., :, None] & hit_d[..., None, :], axis=0)
+    # OR over TVs of outer products = a positive count in one batched matrix product.
+    counts = np.einsum("thi,thj->hij", hit_s.astype(np.float32), hit_d.astype(np.float32), optimize=True)
+    return counts > 0

@@ -1,0 +1,188 @@
+"""One planner step of grid work: TV prediction, POG + BOG for the SMPC, worst-case grid
+for the FMPC, and the admissible regions of both horizons (thesis Fig. 3.16, left column)."""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from gridmpc_env.grid.geometry import GridStrips
+from gridmpc_env.grid.occupancy import binary_grid, probabilistic_grid
+from gridmpc_env.grid.prediction import TVPrediction, covariance_sequence, maneuver_references
+from gridmpc_env.grid.region import Regions, admissible_regions, region_strips
+from gridmpc_env.grid.settings import GridSettings, RegionSettings
+from gridmpc_env.grid.worst_case import boxes_from_extremes, extreme_starts, worst_case_grid
+from gridmpc_env.observation import TV_FEATURES
+
+if TYPE_CHECKING:
+    from gridmpc_env.tv_model import TVDynamics
+
+_TV = {name: i for i, name in enumerate(TV_FEATURES)}
+
+
+class PlannerGrids(NamedTuple):
+    """Everything the SMPC and FMPC need from the grid at one time step."""
+
+    prediction: TVPrediction
+    """TV means per maneuver over max(N_SMPC, N_FMPC + offset) steps."""
+    smpc_strips: GridStrips
+    pog: np.ndarray
+    """POG on the SMPC strips, steps 1..N_SMPC, shape (N_SMPC, n_s, n_d)."""
+    bog: np.ndarray
+    """BOG (eq. 3.11) on the SMPC strips."""
+    smpc_regions: Regions
+    fmpc_strips: GridStrips
+    worst: np.ndarray
+    """Worst-case grid (eq. 3.17-3.18) on the FMPC strips, FMPC steps 1..N_FMPC."""
+    fmpc_regions: Regions
+    grid_ms: float
+    """Time spent on prediction and grids [ms]."""
+    hull_ms: float
+    """Time spent on the admissible regions [ms]."""
+
+
+class GridPipeline:
+    """Built once per episode; :meth:`compute` runs every planner step."""
+
+    def __init__(
+        self,
+        settings: GridSettings,
+        regions: RegionSettings,
+        dynamics: TVDynamics,
+        road_width: float,
+        lane_width: float,
+        lanes: int,
+        ev_size: tuple[float, float],
+        horizons: tuple[int, int],
+        w_max: np.ndarray | None = None,
+    ) -> None:
+        """
+        Args:
+            settings, regions: grid and region settings.
+            dynamics: the TV model (gains, bounds, noise).
+            road_width, lane_width, lanes: road geometry [m, m, -].
+            ev_size: EV (length, width) [m].
+            horizons: (N_SMPC, N_FMPC).
+            w_max: worst measurement error on [s, v_s, d, v_d] (eq. 3.15), also Sigma_0's
+                scale (std = w_max / 3); None = exact measurements.
+        """
+        self.settings = settings
+        self.region_settings = regions
+        self.dynamics = dynamics
+        self.lane_width, self.lanes = lane_width, lanes
+        self.ev_length, self.ev_width = ev_size
+        self.n_smpc, self.n_fmpc = horizons
+        self.n_d = int(np.ceil(road_width / settings.cell_d - 1e-9))
+        self.w_max = np.zeros(4) if w_max is None else np.asarray(w_max, dtype=float)
+        self.sigma0 = np.diag((self.w_max / 3.0) ** 2)
+        self._cov_cache: dict[int, np.ndarray] = {}
+
+    def compute(
+        self,
+        tvs: np.ndarray,
+        smpc_plan: np.ndarray,
+        fmpc_plan: np.ndarray,
+        dt: float,
+        fmpc_offset: int = 1,
+    ) -> PlannerGrids:
+        """Grids and regions for one planner step.
+
+        Args:
+            tvs: the observation's ``tvs`` rows (any count; absent rows are ignored).
+            smpc_plan: EV centre [s, d, v_s] planned for SMPC steps 1..N_SMPC, (N_SMPC, 3).
+            fmpc_plan: EV centre [s, d, v_s] planned for FMPC steps 1..N_FMPC, (N_FMPC, 3);
+                the FMPC starts ``fmpc_offset`` steps after now (thesis Fig. 3.16).
+            dt: sampling time [s].
+        """
+        t0 = time.perf_counter()
+        rows = tvs[tvs[:, _TV["presence"]] > 0]
+        states = rows[:, [_TV["s"], _TV["v_s"], _TV["d"], _TV["v_d"]]].astype(float)
+        lengths, widths = rows[:, _TV["length"]], rows[:, _TV["width"]]
+        n_tv = len(states)
+        horizon = max(self.n_smpc, self.n_fmpc + fmpc_offset)
+        refs = maneuver_references(states, rows[:, _TV["lc_d"]], self.lane_width, self.lanes)
+        # One batched rollout: every maneuver's mean (eq. 3.5) and both worst-case extremes (3.3).
+        extreme_xi, extreme_u = extreme_starts(states, self.dynamics, self.w_max)
+        starts = np.concatenate([np.repeat(states, 2, axis=0), extreme_xi])
+        references = np.concatenate([refs.reshape(-1, 4), np.full((2 * n_tv, 4), np.nan)])
+        bias = np.concatenate([np.zeros((2 * n_tv, 2)), extreme_u])
+        paths = self.dynamics.rollout(starts, horizon, references, bias)
+        mean = paths[: 2 * n_tv].reshape(n_tv, 2, horizon + 1, 4)
+        weights = rows[:, [_TV["p_lk"], _TV["p_lc"]]].astype(float)
+        prediction = TVPrediction(mean, self._covariance(horizon), weights)
+        boxes = boxes_from_extremes(paths[2 * n_tv : 3 * n_tv], paths[3 * n_tv :])
+
+        # Both horizons' strips side by side, so that one region call serves both.
+        plans = np.concatenate([smpc_plan, fmpc_plan])
+        strips = self._strips(plans, dt)
+        n_s = self.n_smpc
+        smpc_strips = strips._replace(col0=strips.col0[:n_s])
+        fmpc_strips = strips._replace(col0=strips.col0[n_s:])
+        pog = probabilistic_grid(smpc_strips, _steps(prediction, 1, n_s), lengths, widths, self.settings.mode)
+        bog = binary_grid(pog, self.settings.p_threshold)
+        worst = worst_case_grid(fmpc_strips, boxes[:, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc], lengths, widths)
+        t1 = time.perf_counter()
+        regions = admissible_regions(
+            np.concatenate([bog, worst]),
+            strips,
+            plans[:, 0],
+            plans[:, 1],
+            self.ev_length,
+            self.ev_width,
+            self._reach(plans, dt),
+            self.region_settings.rear_margin,
+        )
+        t2 = time.perf_counter()
+        smpc_regions = Regions(*(x[:n_s] for x in regions))
+        fmpc_regions = Regions(*(x[n_s:] for x in regions))
+        return PlannerGrids(
+            prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions,
+            (t1 - t0) * 1e3, (t2 - t1) * 1e3,
+        )  # fmt: skip
+
+    def _covariance(self, horizon: int) -> np.ndarray:
+        """eq. 3.8 depends only on the model and Sigma_0: computed once per horizon length."""
+        if horizon not in self._cov_cache:
+            self._cov_cache[horizon] = covariance_sequence(self.dynamics, horizon, self.sigma0)
+        return self._cov_cache[horizon]
+
+    def _reach(self, plan: np.ndarray, dt: float) -> np.ndarray:
+        return np.maximum(plan[:, 2], 0.0) * dt + self.region_settings.front_margin
+
+    def _strips(self, plan: np.ndarray, dt: float) -> GridStrips:
+        return region_strips(
+            plan[:, 0],
+            self.ev_length,
+            self._reach(plan, dt),
+            self.region_settings.rear_margin,
+            self.settings.cell_s,
+            self.settings.cell_d,
+            self.n_d,
+        )
+
+
+def _near_strips(
+    s_values: np.ndarray, spread: np.ndarray | float, lengths: np.ndarray, strips: GridStrips
+) -> np.ndarray:
+    """TVs whose predicted s (n_tv, n_m, H[, k]) +- spread + half length touches any step's strip."""
+    lo = strips.s0()
+    hi = lo + strips.n_s * strips.cell_s
+    if s_values.ndim == 3:
+        s_values = s_values[..., None]
+    spread = np.broadcast_to(np.asarray(spread, dtype=float), s_values.shape[2:3])[:, None]
+    reach = spread + lengths[:, None, None, None] / 2
+    low_end = s_values.min(axis=-1) - reach[..., 0]
+    high_end = s_values.max(axis=-1) + reach[..., 0]
+    return np.asarray(((high_end >= lo) & (low_end <= hi)).any(axis=(1, 2)))
+
+
+def _select(prediction: TVPrediction, keep: np.ndarray) -> TVPrediction:
+    return TVPrediction(prediction.mean[keep], prediction.cov, prediction.weights[keep])
+
+
+def _steps(prediction: TVPrediction, first: int, count: int) -> TVPrediction:
+    """The prediction restricted to steps first .. first + count - 1."""
+    window = slice(first, first + count)
+    return TVPrediction(prediction.mean[:, :, window], prediction.cov[window], prediction.weights)
