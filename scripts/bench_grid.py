@@ -44,6 +44,9 @@ def scenario(count: int) -> dict:
     }
 
 
+KINDS: dict[str, int] = defaultdict(int)
+
+
 def run(count: int, seeds: int) -> dict[int, list[float]]:
     env = gym.make("gridmpc-highway-v0", config=scenario(count))
     base = unwrap(env)
@@ -68,8 +71,10 @@ def run(count: int, seeds: int) -> dict[int, list[float]]:
             t = dt * np.arange(1, N + 2)
             plan = np.stack([s + v_s * t, np.full_like(t, d), np.full_like(t, v_s)], axis=-1)
             start = time.perf_counter()
-            pipe.compute(obs["tvs"], plan[:N], plan[1:], dt)
+            grids = pipe.compute(obs["tvs"], plan[:N], plan[1:], dt)
             times[int(obs["tvs"][:, 0].sum())].append((time.perf_counter() - start) * 1e3)
+            for kind in (*grids.smpc_regions.kind, *grids.fmpc_regions.kind):
+                KINDS[str(kind)] += 1
             obs, _, terminated, truncated, _ = env.step(driver(obs))
             done = terminated or truncated
     return times
@@ -93,6 +98,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"{n:>12} {len(v):>6} {table[n]['median_ms']:>10.2f} {table[n]['p95_ms']:>8.2f} {table[n]['max_ms']:>8.2f}"
         )
+    total = sum(KINDS.values())
+    print("regions by kind:", {k: f"{v / total:.1%}" for k, v in sorted(KINDS.items())})
     if 2 in table and 8 in table:
         print(f"median ratio 8 TVs / 2 TVs: {table[8]['median_ms'] / table[2]['median_ms']:.2f}")
     if args.json:

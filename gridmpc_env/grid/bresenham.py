@@ -79,7 +79,7 @@ TABLE_REACH = 64
 
 
 @functools.cache
-def _flat_offsets(n_d: int) -> np.ndarray:
+def flat_offsets(n_d: int) -> np.ndarray:
     """Flat cell offsets (dx * n_d + dy) of every line from (0, 0) to (dx, dy), dx >= 0,
     |dy| <= TABLE_REACH, padded with the end cell: shape (R + 1, 2 R + 1, R + 1)."""
     r = TABLE_REACH
@@ -110,7 +110,7 @@ def lines_free(free: np.ndarray, layer: np.ndarray, starts: np.ndarray, ends: np
     flat = free.reshape(-1)
     if delta.size and delta[..., 0].min() >= 0 and np.abs(delta).max() <= TABLE_REACH:
         n = int(np.abs(delta).max()) + 1
-        offsets = _flat_offsets(n_d)[delta[..., 0], delta[..., 1] + TABLE_REACH, :n]
+        offsets = flat_offsets(n_d)[delta[..., 0], delta[..., 1] + TABLE_REACH, :n]
         base = (layer * n_s + starts[..., 0]) * n_d + starts[..., 1]
         return np.asarray(flat[base[..., None] + offsets].all(axis=-1))
     cells, valid = bresenham_batch(starts, ends)

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from gridmpc_env.grid.bresenham import flat_offsets
 from gridmpc_env.grid.geometry import GridStrips
 from gridmpc_env.grid.occupancy import binary_grid, probabilistic_grid
 from gridmpc_env.grid.prediction import TVPrediction, covariance_sequence, maneuver_references
@@ -78,6 +79,7 @@ class GridPipeline:
         self.w_max = np.zeros(4) if w_max is None else np.asarray(w_max, dtype=float)
         self.sigma0 = np.diag((self.w_max / 3.0) ** 2)
         self._cov_cache: dict[int, np.ndarray] = {}
+        flat_offsets(self.n_d)  # build the Bresenham offset table now, not in the first step
 
     def compute(
         self,

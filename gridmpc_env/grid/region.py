@@ -22,10 +22,10 @@ Choices the thesis leaves open, made here and tested:
   checks lines only, so a polygon edge can clip the corner of an occupied cell and a
   small obstacle could sit between the lines. Every region is therefore verified
   against every occupied cell (separating-axis test of the polygon against the cell's
-  rectangle). A trapezoid that touches one has its lower and / or upper edge pulled in
-  by up to REPAIR_ROWS rows, or its rear vertices put back at the rear corners; failing
-  those, the region is the largest rectangle of free cells around the EV's footprint.
-  No region exists (``valid`` False) when the EV's own cell is occupied.
+  rectangle). A trapezoid that touches one has the offending lower and / or upper edge
+  pulled in by up to REPAIR_ROWS rows; failing that, the region is the largest
+  rectangle of free cells around the EV's cell (kind 'rectangle'). No region exists
+  (``valid`` False) when the EV's own cell is occupied.
 - Regions must contain the EV's predicted cell; a trapezoid that does not (its free
   front run lies beside the EV) is replaced by the rectangle as well.
 - The EV footprint is handled by :meth:`Regions.centre_b`: the EV's centre must lie in
@@ -56,7 +56,7 @@ class Regions(NamedTuple):
     b: np.ndarray
     """Offsets, shape (H, 4): the region is {x : a x <= b}."""
     kind: np.ndarray
-    """How step h's region was built: 'thesis', 'corners', 'rectangle' or 'none', shape (H,)."""
+    """How step h's region was built: 'thesis', 'rectangle' or 'none', shape (H,)."""
 
     def centre_b(self, half_length: float, half_width: float) -> np.ndarray:
         """Offsets b' such that a x <= b' keeps a footprint of these half-dimensions inside."""
@@ -136,7 +136,7 @@ def admissible_regions(
 
     i_rear = col(ev_s - ev_length / 2 - rear_margin)
     i_front = col(ev_s + ev_length / 2 + reach)
-    i_ev, i_ev0, i_ev1 = col(ev_s), col(ev_s - ev_length / 2 + _EPS), col(ev_s + ev_length / 2 - _EPS)
+    i_ev = col(ev_s)
     j_r1, j_r2, j_ev = row(ev_d - ev_width / 2 + _EPS), row(ev_d + ev_width / 2 - _EPS), row(ev_d)
 
     # Step 2: C_free, the front cells both rear corners see (lines drawn rear -> front).
@@ -166,12 +166,13 @@ def admissible_regions(
     valid = has_front.copy()
 
     edges = boundary_cells(occupied)
-    ok = _clear(edges, strips, steps, a, b, i_rear, i_front) & _inside(a, b, centre)
+    clear, low_hit, up_hit = _clear(edges, strips, steps, a, b, i_rear, i_front, sides=True)
+    ok = clear & _inside(a, b, centre)
     bad = np.flatnonzero(~ok & free[steps, i_ev, j_ev])
     if bad.size:  # repair the steps whose trapezoid clips a cell or misses the EV
         fixed, fix_vertices, fix_kind = _repair(
             occupied, edges, strips, bad, (s_rear, s_front), (m1, e1, e2, m2), (j_r1, j_r2), has_front, centre,
-            (i_rear, i_front, i_ev0, i_ev1),
+            (i_rear, i_front, i_ev), (low_hit[bad], up_hit[bad]),
         )  # fmt: skip
         vertices[bad], kind[bad], valid[bad] = fix_vertices, fix_kind, fixed
         a[bad], b[bad] = trapezoid_half_spaces(fix_vertices)
@@ -184,75 +185,84 @@ REPAIR_ROWS = 2
 """A clipping trapezoid's lower / upper edge is pulled in by up to this many rows."""
 
 
-def _repair(occupied, edges, strips, bad, s_edges, rows, corner_rows, has_front, centre, cols):
+def _repair(occupied, edges, strips, bad, s_edges, rows, corner_rows, has_front, centre, cols, sides):
     """Fix the steps ``bad`` whose trapezoid touches an occupied cell or misses the EV's
-    cell. Candidates, in order of preference, all checked in one batch: the trapezoid with
-    its lower and / or upper edge pulled in by 1..REPAIR_ROWS rows (m1, m2 never past the
-    EV's corner rows), then with m1, m2 at the rear corners; failing those, the largest
-    free rectangle. Returns (valid, vertices, kind) for the steps ``bad``."""
-    m1, e1, e2, m2 = (x[bad] for x in rows)
+    cell, in batched stages: pull the offending edge(s) in by one row at a time (up to
+    REPAIR_ROWS; m1 and m2 never past the EV's corner rows); failing that, the largest
+    free rectangle around the EV's cell. Returns (valid, vertices, kind) for ``bad``."""
+    m1, e1, e2, m2 = (x[bad].copy() for x in rows)
     j_r1, j_r2 = (x[bad] for x in corner_rows)
     s_rear, s_front = (x[bad] for x in s_edges)
-    shifts = [(k, 0) for k in range(1, REPAIR_ROWS + 1)] + [(0, k) for k in range(1, REPAIR_ROWS + 1)]
-    shifts += [(k, k) for k in range(1, REPAIR_ROWS + 1)]
-    kb = np.array([k for k, _ in shifts] + [0])[:, None]
-    kt = np.array([k for _, k in shifts] + [0])[:, None]
-    corner = np.zeros(kb.shape, dtype=bool)
-    corner[-1] = True
-    c_m1 = np.where(corner, j_r1, np.minimum(m1 + kb, j_r1))
-    c_m2 = np.where(corner, j_r2, np.maximum(m2 - kt, j_r2))
-    c_e1, c_e2 = e1 + kb, e2 - kt  # (n_candidates, n_bad)
-    cand = _trapezoid(strips, s_rear, s_front, c_m1, c_e1, c_e2, c_m2).reshape(-1, 4, 2)
-    ca, cb = trapezoid_half_spaces(cand)
-    n_c = kb.shape[0]
-    h = np.tile(bad, n_c)
-    i_rear, i_front, i_ev0, i_ev1 = cols
-    good = (
-        (c_e1 <= c_e2).ravel()
-        & np.tile(has_front[bad], n_c)
-        & _clear(edges, strips, h, ca, cb, i_rear[h], i_front[h])
-        & _inside(ca, cb, centre[h])
-    ).reshape(n_c, -1)
-    first = good.argmax(axis=0)
-    found = good.any(axis=0)
-    vertices = cand.reshape(n_c, -1, 4, 2)[first, np.arange(bad.size)]
-    kind = np.where(first == n_c - 1, "corners", "thesis").astype(object)
-    s0 = strips.s0()
-    for n in np.flatnonzero(~found):  # last resort, step by step: the free rectangle
-        hb = bad[n]
-        rect = _rectangle(
-            occupied[hb], strips, s0[hb], (i_rear[hb], i_front[hb]), (i_ev0[hb], i_ev1[hb]), (j_r1[n], j_r2[n])
-        )
+    i_rear, i_front, i_ev = (x[bad] for x in cols)
+    lower, upper = (x.copy() for x in sides)
+    n = bad.size
+    found = np.zeros(n, dtype=bool)
+    vertices = np.zeros((n, 4, 2))
+    kind = np.full(n, "none", dtype=object)
+    todo = has_front[bad].copy()
+    for _ in range(REPAIR_ROWS):
+        m1 = np.where(todo & lower, np.minimum(m1 + 1, j_r1), m1)
+        e1 = np.where(todo & lower, e1 + 1, e1)
+        m2 = np.where(todo & upper, np.maximum(m2 - 1, j_r2), m2)
+        e2 = np.where(todo & upper, e2 - 1, e2)
+        todo &= e1 <= e2
+        idx = np.flatnonzero(todo)
+        if idx.size == 0:
+            break
+        cand = _trapezoid(strips, s_rear[idx], s_front[idx], m1[idx], e1[idx], e2[idx], m2[idx])
+        ok, low_hit, up_hit = _check(edges, strips, bad[idx], cand, i_rear[idx], i_front[idx], centre[bad[idx]])
+        vertices[idx[ok]], kind[idx[ok]], found[idx[ok]] = cand[ok], "thesis", True
+        todo[idx[ok]] = False
+        lower[idx], upper[idx] = low_hit, up_hit
+        todo[idx] &= low_hit | up_hit  # beside the EV rather than clipping: pulling in cannot help
+    idx = np.flatnonzero(~found)
+    if idx.size:
+        rect = _rectangles(occupied[bad[idx]], strips, bad[idx], i_rear[idx], i_front[idx], i_ev[idx],
+                           (j_r1[idx], j_r2[idx]), centre[bad[idx]])  # fmt: skip
         if rect is not None:
-            ra, rb = trapezoid_half_spaces(rect)
-            one = np.array([hb])
-            clear = _clear(edges, strips, one, ra[None], rb[None], i_rear[one], i_front[one])[0]
-            if clear and _inside(ra[None], rb[None], centre[one])[0]:
-                vertices[n], kind[n], found[n] = rect, "rectangle", True
-    kind[~found] = "none"
+            ok = _check(edges, strips, bad[idx], rect, i_rear[idx], i_front[idx], centre[bad[idx]])[0]
+            vertices[idx[ok]], kind[idx[ok]], found[idx[ok]] = rect[ok], "rectangle", True
     return found, vertices, kind
 
 
-def _rectangle(occupied_h, strips, s0, cols, ev_cols, corner_rows) -> np.ndarray | None:
-    """A rectangle of free cells around the EV's footprint, or None if that is blocked.
+def _check(edges, strips, h_of, vertices, i_rear, i_front, centre):
+    """Batched: (clear and holding the EV's cell, clipped near the lower edge, ... upper edge)."""
+    a, b = trapezoid_half_spaces(vertices)
+    clear, low_hit, up_hit = _clear(edges, strips, h_of, a, b, i_rear, i_front, sides=True)
+    return clear & _inside(a, b, centre), low_hit, up_hit
 
-    Its columns run from the EV's footprint back to the rear column and forward to the
-    front column, each stopping before the first column blocked in the EV's rows; its
-    rows are then the widest run of rows free over those columns that holds the EV's rows.
+
+def _rectangles(occupied, strips, h_of, i_rear, i_front, i_ev, corner_rows, centre):
+    """The largest free rectangle around each EV cell (batched), or None if no step has one.
+
+    Columns: the run around the EV's column, within [i_rear, i_front], of columns free in
+    the EV's corner rows (or, if the EV's own column is not, in its centre row). Rows:
+    the widest run of rows free over those columns that holds the EV's centre row.
     """
-    (i_rear, i_front), (i_ev_rear, i_ev_front), (j_r1, j_r2) = cols, ev_cols, corner_rows
-    blocked = occupied_h[:, j_r1 : j_r2 + 1].any(axis=1)  # per column: blocked in the EV's rows
-    if blocked[i_ev_rear : i_ev_front + 1].any():
+    n, n_s, n_d = occupied.shape
+    j_r1, j_r2 = corner_rows
+    rows = np.arange(n_d)
+    cols = np.arange(n_s)
+    every = np.arange(n)
+    j_ev = np.clip(np.floor((centre[:, 1] - strips.d0) / strips.cell_d).astype(np.int64), 0, n_d - 1)
+    in_rows = (rows >= j_r1[:, None]) & (rows <= j_r2[:, None])
+    ev_rows_free = ~(occupied & in_rows[:, None, :]).any(axis=2)  # (n, n_s)
+    centre_free = ~occupied[every, :, j_ev]
+    passable = np.where(ev_rows_free[every, i_ev][:, None], ev_rows_free, centre_free)
+    passable &= (cols >= i_rear[:, None]) & (cols <= i_front[:, None])
+    rear, front = _run_around(passable, i_ev, anchored=True)
+    counts = np.concatenate([np.zeros((n, 1, n_d), dtype=np.int64), np.cumsum(occupied, axis=1)], axis=1)
+    rows_free = (counts[every, front + 1] - counts[every, rear]) == 0
+    ok = passable[every, i_ev] & rows_free[every, j_ev]
+    if not ok.any():
         return None
-    ahead = np.flatnonzero(blocked[i_ev_front + 1 : i_front + 1])
-    behind = np.flatnonzero(blocked[i_rear:i_ev_rear])
-    front = i_ev_front + ahead[0] if ahead.size else i_front
-    rear = i_rear + behind[-1] + 1 if behind.size else i_rear
-    rows_free = ~occupied_h[rear : front + 1].any(axis=0)
-    low, high = _run_around(rows_free[None], np.array([j_r1]), anchored=True)
-    s_rear, s_front = s0 + rear * strips.cell_s, s0 + (front + 1) * strips.cell_s
-    d_low, d_high = strips.d0 + low[0] * strips.cell_d, strips.d0 + (high[0] + 1) * strips.cell_d
-    return _polygon(s_rear, s_front, d_low, d_low, d_high, d_high)
+    low, high = _run_around(rows_free, j_ev, anchored=True)
+    s0 = strips.s0()[h_of]
+    s_lo, s_hi = s0 + rear * strips.cell_s, s0 + (front + 1) * strips.cell_s
+    d_lo, d_hi = strips.d0 + low * strips.cell_d, strips.d0 + (high + 1) * strips.cell_d
+    rect = _polygon(s_lo, s_hi, d_lo, d_lo, d_hi, d_hi)
+    rect[~ok] = np.nan  # fails every check
+    return rect
 
 
 def _run_around(mask: np.ndarray, anchor: np.ndarray, anchored: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -341,15 +351,16 @@ def boundary_cells(occupied: np.ndarray) -> np.ndarray:
     return occupied & ~inner
 
 
-def _clear(occupied, strips, h_of, a, b, i_rear, i_front) -> np.ndarray:
+def _clear(occupied, strips, h_of, a, b, i_rear, i_front, sides: bool = False):
     """Per polygon p (drawn on step ``h_of[p]``): no occupied cell of that step between
     the rear and the front column overlaps it (pass :func:`boundary_cells` for speed).
     Separating axes: the polygon's edge normals (its vertical edges lie on column
     borders, its extent in d within the rows)."""
     hs, ii, jj = np.nonzero(occupied)
     clear = np.ones(len(h_of), dtype=bool)
+    low_hit, up_hit = np.zeros_like(clear), np.zeros_like(clear)
     if hs.size == 0:
-        return clear
+        return (clear, low_hit, up_hit) if sides else clear
     # Pair every polygon with the occupied cells of its step (nonzero lists them by step).
     starts = np.searchsorted(hs, h_of)
     counts = np.searchsorted(hs, h_of, side="right") - starts
@@ -359,14 +370,20 @@ def _clear(occupied, strips, h_of, a, b, i_rear, i_front) -> np.ndarray:
     keep = (i >= i_rear[poly]) & (i <= i_front[poly])
     poly, i, j = poly[keep], i[keep], j[keep]
     if poly.size == 0:
-        return clear
+        return (clear, low_hit, up_hit) if sides else clear
     cs = strips.s0()[h_of[poly]] + (i + 0.5) * strips.cell_s
     cd = strips.d0 + (j + 0.5) * strips.cell_d
     reach = np.abs(a) @ np.array([strips.cell_s / 2, strips.cell_d / 2])  # (P, 4)
     proj = a[poly, :, 0] * cs[:, None] + a[poly, :, 1] * cd[:, None]
-    hit = ~np.any(proj - reach[poly] >= b[poly] - _EPS, axis=1)
+    margin = proj - reach[poly] - b[poly]  # >= 0 on an edge that separates the cell
+    hit = ~np.any(margin >= -_EPS, axis=1)
     clear[poly[hit]] = False
-    return clear
+    if not sides:
+        return clear
+    lower = margin[hit, 0] >= margin[hit, 2]  # nearer the lower edge (0) than the upper one (2)
+    low_hit[poly[hit][lower]] = True
+    up_hit[poly[hit][~lower]] = True
+    return clear, low_hit, up_hit
 
 
 def _inside(a: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray:

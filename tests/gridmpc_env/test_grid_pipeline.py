@@ -1,0 +1,45 @@
+"""One planner step of grid work, end to end."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gridmpc_env.config import TVModelConfig
+from gridmpc_env.grid import GridSettings, RegionSettings
+from gridmpc_env.grid.pipeline import GridPipeline
+from gridmpc_env.tv_model import TVDynamics
+
+DT, N = 0.2, 12
+
+
+def _pipeline() -> GridPipeline:
+    dyn = TVDynamics.from_config(TVModelConfig(), DT)
+    return GridPipeline(GridSettings(), RegionSettings(), dyn, 7.0, 3.5, 2, (5.0, 2.0), (N, N))
+
+
+def _plan(first: int, s0: float = 40.0, d: float = 1.75, v: float = 27.0) -> np.ndarray:
+    t = DT * np.arange(first, first + N)
+    return np.stack([s0 + v * t, np.full_like(t, d), np.full_like(t, v)], axis=-1)
+
+
+def test_empty_road_has_full_width_regions() -> None:
+    g = _pipeline().compute(np.zeros((8, 10)), _plan(1), _plan(2), DT)
+    assert g.smpc_regions.valid.all() and g.fmpc_regions.valid.all()
+    assert not g.bog.any() and not g.worst.any() and g.grid_ms > 0 and g.hull_ms > 0
+    assert np.allclose(g.smpc_regions.vertices[..., 1].max(axis=1), 7.0)
+
+
+def test_tv_beside_the_plan_bounds_the_regions() -> None:
+    tvs = np.zeros((8, 10))
+    tvs[0] = [1, 45.0, 27.0, 5.25, 0.0, 5.0, 2.0, 1.0, 0.0, 1.75]  # alongside on the left, keeps its lane
+    g = _pipeline().compute(tvs, _plan(1), _plan(2), DT)
+    assert g.smpc_regions.valid.all()
+    # no SMPC region reaches into the TV's predicted footprint
+    tv_s = g.prediction.mean[0, 0, 1 : N + 1, 0]
+    top = g.smpc_regions.vertices[:, :, 1].max(axis=1)
+    spans = (g.smpc_regions.vertices[:, :, 0].min(axis=1) < tv_s + 2.5) & (
+        g.smpc_regions.vertices[:, :, 0].max(axis=1) > tv_s - 2.5
+    )
+    assert np.all(top[spans] <= 4.25 + 1e-9)
+    # the worst case is larger than the BOG: the FMPC regions are never wider
+    assert g.worst.sum() >= g.bog.sum()
