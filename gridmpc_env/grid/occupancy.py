@@ -43,48 +43,8 @@ def footprint_occupancy(
     the result has shape B + (n_s, n_d) with values in [0, 1]. On :class:`GridStrips`
     the last batch axis is the step.
     """
-    p_s, p_d = occupancy_factors(grid, mean_s, mean_d, std_s, std_d, length, width)
-    return p_s[..., :, None] * p_d[..., None, :]
-
-
-def occupancy_factors(
-    grid: GridWindow | GridStrips,
-    mean_s: np.ndarray,
-    mean_d: np.ndarray,
-    std_s: np.ndarray,
-    std_d: np.ndarray,
-    length: np.ndarray,
-    width: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The separable factors of :func:`footprint_occupancy`: P(overlap along s) per column,
-    shape B + (n_s,), and along d per row, B + (n_d,); the cell value is their product."""
-    mean_s, mean_d, std_s, std_d, length, width = np.broadcast_arrays(
-        *(np.asarray(x, dtype=float) for x in (mean_s, mean_d, std_s, std_d, length, width))
-    )
-    s_edges, d_edges = grid.s_edges(), grid.d_edges()
-    half_l, half_w = length[..., None] / 2, width[..., None] / 2
-    p_s = interval_mass(s_edges[..., :-1] - half_l, s_edges[..., 1:] + half_l, mean_s[..., None], std_s[..., None])
-    p_d = interval_mass(d_edges[:-1] - half_w, d_edges[1:] + half_w, mean_d[..., None], std_d[..., None])
-    return p_s, p_d
-
-
-def combine_tvs(per_tv: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """Sum of per-TV (and per-maneuver, weighted) grids, clipped to [0, 1] (eq. 3.9-3.10).
-
-    ``per_tv`` has shape (n_tv, ..., n_s, n_d); ``weights`` (n_tv, ...) are the maneuver
-    probabilities epsilon, broadcast over the cells. Leading axes of ``weights`` are
-    summed out.
-    """
-    if weights is None:
-        total = per_tv.sum(axis=0)
-    else:
-        w = np.asarray(weights, dtype=float)
-        total = np.tensordot(w, per_tv, axes=(list(range(w.ndim)), list(range(w.ndim))))
-    return np.clip(total, 0.0, 1.0)
-
-
-THESIS_MIN_STD_CELLS = 1e-3
-"""Smallest std used by the thesis-mode pdf [cells]; Sigma_0 = 0 would divide by zero."""
+    f_s, f_d = footprint_factors(grid, mean_s, mean_d, std_s, std_d, length, width, "exact")
+    return f_s[..., :, None] * f_d[..., None, :]
 
 
 def footprint_density_thesis(
@@ -104,11 +64,15 @@ def footprint_density_thesis(
     [1/cell^2], not probabilities: the thesis' p_th = 15 is in these units.
     Shapes as in :func:`footprint_occupancy`.
     """
-    f_s, f_d = density_factors_thesis(grid, mean_s, mean_d, std_s, std_d, length, width)
+    f_s, f_d = footprint_factors(grid, mean_s, mean_d, std_s, std_d, length, width, "thesis")
     return f_s[..., :, None] * f_d[..., None, :]
 
 
-def density_factors_thesis(
+THESIS_MIN_STD_CELLS = 1e-3
+"""Smallest std used by the thesis-mode pdf [cells]; Sigma_0 = 0 would divide by zero."""
+
+
+def footprint_factors(
     grid: GridWindow | GridStrips,
     mean_s: np.ndarray,
     mean_d: np.ndarray,
@@ -116,27 +80,49 @@ def density_factors_thesis(
     std_d: np.ndarray,
     length: np.ndarray,
     width: np.ndarray,
+    mode: str = "exact",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The separable factors of :func:`footprint_density_thesis` (diagonal covariance)."""
+    """The separable factors of a footprint grid: one value per column, shape B + (n_s,),
+    and per row, B + (n_d,); a cell's value is their product (the covariance is diagonal)."""
     mean_s, mean_d, std_s, std_d, length, width = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (mean_s, mean_d, std_s, std_d, length, width))
     )
-    s_edges, d_edges = grid.s_edges(), grid.d_edges()
-    s_centres = (s_edges[..., :-1] + s_edges[..., 1:]) / 2
-    d_centres = (d_edges[:-1] + d_edges[1:]) / 2
-    sig_s = np.maximum(std_s / grid.cell_s, THESIS_MIN_STD_CELLS)[..., None]
-    sig_d = np.maximum(std_d / grid.cell_d, THESIS_MIN_STD_CELLS)[..., None]
-    gap_s = np.maximum(np.abs(s_centres - mean_s[..., None]) - length[..., None] / 2, 0.0) / grid.cell_s
-    gap_d = np.maximum(np.abs(d_centres - mean_d[..., None]) - width[..., None] / 2, 0.0) / grid.cell_d
-    f_s = np.exp(-0.5 * (gap_s / sig_s) ** 2) / (np.sqrt(2 * np.pi) * sig_s)
-    f_d = np.exp(-0.5 * (gap_d / sig_d) ** 2) / (np.sqrt(2 * np.pi) * sig_d)
+    f_s = _axis_factor(grid.s_edges(), mean_s, std_s, length / 2, grid.cell_s, mode)
+    f_d = _axis_factor(grid.d_edges(), mean_d, std_d, width / 2, grid.cell_d, mode)
     return f_s, f_d
 
 
+def _axis_factor(edges, mean, std, half, cell: float, mode: str) -> np.ndarray:
+    """Along one axis: exact, P(the footprint overlaps the cell), i.e. the centre's mass
+    over the cell dilated by the half size; thesis, the 1-D pdf in cell units at the cell
+    centre's distance beyond the footprint (flat over the footprint)."""
+    mean, std, half = mean[..., None], std[..., None], half[..., None]
+    if mode == "exact":
+        return interval_mass(edges[..., :-1] - half, edges[..., 1:] + half, mean, std)
+    centres = (edges[..., :-1] + edges[..., 1:]) / 2
+    sigma = np.maximum(std / cell, THESIS_MIN_STD_CELLS)
+    gap = np.maximum(np.abs(centres - mean) - half, 0.0) / cell
+    return np.exp(-0.5 * (gap / sigma) ** 2) / (np.sqrt(2 * np.pi) * sigma)
+
+
+def combine_tvs(per_tv: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Sum of per-TV (and per-maneuver, weighted) grids, clipped to [0, 1] (eq. 3.9-3.10).
+
+    ``per_tv`` has shape (n_tv, ..., n_s, n_d); ``weights`` (n_tv, ...) are the maneuver
+    probabilities epsilon, broadcast over the cells. Leading axes of ``weights`` are
+    summed out.
+    """
+    if weights is None:
+        total = per_tv.sum(axis=0)
+    else:
+        w = np.asarray(weights, dtype=float)
+        total = np.tensordot(w, per_tv, axes=(list(range(w.ndim)), list(range(w.ndim))))
+    return np.clip(total, 0.0, 1.0)
+
+
 def _factors(grid, prediction: TVPrediction, lengths, widths, mode: str) -> tuple[np.ndarray, np.ndarray]:
-    build = occupancy_factors if mode == "exact" else density_factors_thesis
     mean = prediction.mean
-    return build(
+    return footprint_factors(
         grid,
         mean[..., 0],
         mean[..., 2],
@@ -144,6 +130,7 @@ def _factors(grid, prediction: TVPrediction, lengths, widths, mode: str) -> tupl
         prediction.std_d[None, None, :],
         np.asarray(lengths, dtype=float)[:, None, None],
         np.asarray(widths, dtype=float)[:, None, None],
+        mode,
     )
 
 
