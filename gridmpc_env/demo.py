@@ -71,7 +71,7 @@ def frame_strip(frames: list[np.ndarray], times: list[float], path: Path, title:
         ax.set_axis_off()
         ax.text(4, 14, f"t = {t:4.1f} s", color="black", fontsize=9, backgroundcolor="white")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / fig.get_figheight()))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.png")
     fig.savefig(tmp, dpi=100)
@@ -91,7 +91,7 @@ def run_demo(scenario: str, out: Path, seed: int, frames: int) -> Path:
     driver = LaneKeepingDriver(env)
     obs, info = env.reset(seed=seed)
     duration = unwrap(env).config.duration
-    shot_times = list(np.linspace(0.0, duration, frames + 1)[:-1])
+    shot_times = list(np.linspace(0.0, duration, max(frames, 2))[:-1])  # the last frame is taken at the end
     shots: list[np.ndarray] = []
     times: list[float] = []
     done = False
@@ -117,11 +117,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scenario", default="all", help="preset name or 'all' (default)")
     parser.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--frames", type=int, default=5, help="frames per strip (default 5)")
+    parser.add_argument("--frames", type=int, default=5, help="frames per strip, the last at the end (default 5)")
     args = parser.parse_args(argv)
     names = gridmpc_env.available_scenarios() if args.scenario == "all" else [args.scenario]
-    if args.frames < 1:
-        print("error: --frames must be >= 1", file=sys.stderr)
+    if args.frames < 2:
+        print("error: --frames must be >= 2", file=sys.stderr)
         return 2
     try:
         for name in names:

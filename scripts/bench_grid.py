@@ -1,5 +1,7 @@
-"""Grid cost of one planner step: POG + BOG + worst-case grid + admissible regions for
-both horizons (N_SMPC = N_FMPC = 12), against the number of TVs in range.
+"""Grid cost of one planner step against the number of TVs in range.
+
+Covers the POG, BOG, worst-case grid and admissible regions of both horizons
+(N_SMPC = N_FMPC = 12).
 
 The EV drives random traffic with the env's lane-keeping demo driver; at every step the
 pipeline runs on the observation with the EV's constant-speed plan along its lane (the

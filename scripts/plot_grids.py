@@ -119,7 +119,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     fig.savefig(out / "grid_regions.png", dpi=110)
     plt.close(fig)
     print(f"wrote {out}/grid_pog.png, grid_bog.png, grid_worst_case.png, grid_regions.png")
-    print("SMPC regions:", list(g.smpc_regions.kind), "FMPC regions:", list(g.fmpc_regions.kind))
+    print("SMPC regions:", " ".join(map(str, g.smpc_regions.kind)))
+    print("FMPC regions:", " ".join(map(str, g.fmpc_regions.kind)))
     return 0
 
 
