@@ -1,0 +1,190 @@
+"""EV prediction models of the planner (thesis 2.1), discretized exactly as the env
+integrates (thesis Assumption 4): the same sub-steps of 1 / simulation_frequency with
+the input held over dt.
+
+- :class:`PointMassModel`: eq. 2.1-2.3, linear; its exact discretization over dt equals
+  the env's sub-stepping.
+- :class:`BicycleModel`: eq. 2.7 (= eq. 2.5 where K = 0) with K(s) of the road, explicit
+  Euler sub-steps as a casadi function, built once, with its Jacobians for the SQP.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from gridmpc_env.env import GridMPCHighwayEnv
+from gridmpc_env.tv_model import double_integrator
+
+STATE_INDEX = {"s": 0, "d": 2}
+"""Both models keep s and d at the same state indices: region constraints share a layout."""
+
+
+class PointMassModel:
+    """x = [s, v_s, d, v_d], u = [a_s, a_d]."""
+
+    name = "point_mass"
+    linear = True
+
+    def __init__(self, env: GridMPCHighwayEnv) -> None:
+        self.dt = env.config.dt
+        self.a, self.b = (np.array(m) for m in double_integrator(self.dt))
+        ego = env.config.ego
+        self.u_min = np.array([ego.accel[0], ego.lateral_accel[0]])
+        self.u_max = np.array([ego.accel[1], ego.lateral_accel[1]])
+        self.x_min = np.array([-np.inf, ego.speed_bounds[0], ego.width / 2, ego.lateral_speed_bounds[0]])
+        self.x_max = np.array(
+            [np.inf, ego.speed_bounds[1], env.geometry.width - ego.width / 2, ego.lateral_speed_bounds[1]]
+        )
+        self.length, self.width = ego.length, ego.width
+
+    @staticmethod
+    def state_from_obs(ego_obs: np.ndarray) -> np.ndarray:
+        """Model state from ``obs['ego']`` = [s, d, v_s, v_d, speed, heading]."""
+        s, d, v_s, v_d = (float(x) for x in ego_obs[:4])
+        return np.array([s, v_s, d, v_d])
+
+    def step(self, x: np.ndarray, u: np.ndarray, s_offset: float = 0.0) -> np.ndarray:
+        """x+ (``s_offset``: where s = 0 lies on the road; the point mass does not care)."""
+        return self.a @ x + self.b @ u
+
+    def rollout(self, x0: np.ndarray, u: np.ndarray, s_offset: float = 0.0) -> np.ndarray:
+        """States x_0..x_N under inputs u (N, 2), shape (N + 1, 4)."""
+        out = np.empty((len(u) + 1, 4))
+        out[0] = x0
+        for k, uk in enumerate(u):
+            out[k + 1] = self.a @ out[k] + self.b @ uk
+        return out
+
+    def linearize(
+        self, x: np.ndarray, u: np.ndarray, s_offset: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Affine dynamics x+ = A_k x + B_k u + c_k along (x_k, u_k), k < N: exact here."""
+        n = len(u)
+        return np.broadcast_to(self.a, (n, 4, 4)), np.broadcast_to(self.b, (n, 4, 2)), np.zeros((n, 4))
+
+    def speed(self, x: np.ndarray) -> np.ndarray:
+        """Longitudinal speed v_s of states (..., 4)."""
+        return x[..., 1]
+
+    def footprint_half(self, x: np.ndarray, pad: float) -> tuple[np.ndarray, np.ndarray]:
+        """Half extents along s and d per state: the point mass keeps its axis-aligned box."""
+        n = x.shape[0]
+        return np.full(n, self.length / 2), np.full(n, self.width / 2)
+
+    def cruise(self, x0: np.ndarray, n: int, d_ref: float, v_ref: float) -> tuple[np.ndarray, np.ndarray]:
+        """A first guess: drift to d_ref and v_ref with bounded inputs, (N + 1, 4), (N, 2)."""
+        u = np.zeros((n, 2))
+        x = np.empty((n + 1, 4))
+        x[0] = x0
+        for k in range(n):
+            a_s = np.clip(0.5 * (v_ref - x[k, 1]), self.u_min[0], self.u_max[0])
+            a_d = np.clip(-0.2 * (x[k, 2] - d_ref) - 0.8 * x[k, 3], self.u_min[1], self.u_max[1])
+            u[k] = (a_s, a_d)
+            x[k + 1] = self.step(x[k], u[k])
+        return x, u
+
+
+class BicycleModel:
+    """x = [s, v, d, phi], u = [a, delta]; road-aligned kinematic bicycle (eq. 2.7)."""
+
+    name = "bicycle"
+    linear = False
+
+    def __init__(self, env: GridMPCHighwayEnv) -> None:
+        cfg = env.config
+        self.dt = cfg.dt
+        ego = cfg.ego
+        self.l_r = self.l_f = ego.length / 2  # as the env (and highway-env)
+        self.length, self.width = ego.length, ego.width
+        self.u_min = np.array([ego.accel[0], ego.steering[0]])
+        self.u_max = np.array([ego.accel[1], ego.steering[1]])
+        self.x_min = np.array([-np.inf, ego.speed_bounds[0], ego.width / 2, -0.5])
+        self.x_max = np.array([np.inf, ego.speed_bounds[1], env.geometry.width - ego.width / 2, 0.5])
+        self.curve_start = env.geometry.curve_start
+        self.kappa = env.geometry.kappa
+        x = ca.SX.sym("x", 4)
+        u = ca.SX.sym("u", 2)
+        s_offset = ca.SX.sym("s_offset")  # road s of the state's s = 0 (solvers work relative)
+        x_next = x
+        dt_sub = 1.0 / cfg.simulation_frequency
+        for _ in range(cfg.substeps):  # the env's explicit Euler sub-steps
+            x_next = x_next + dt_sub * self._rhs(x_next, u, s_offset)
+        self.f = ca.Function("f", [x, u, s_offset], [x_next])
+        jac = [x_next, ca.jacobian(x_next, x), ca.jacobian(x_next, u)]
+        self.f_jac = ca.Function("f_jac", [x, u, s_offset], jac)
+        self._jac_map: dict[int, ca.Function] = {}
+
+    def _rhs(self, x: ca.SX, u: ca.SX, s_offset: ca.SX) -> ca.SX:
+        s, v, d, phi = x[0], x[1], x[2], x[3]
+        accel, delta = u[0], u[1]
+        kappa = ca.if_else(s + s_offset >= self.curve_start, self.kappa, 0.0)
+        alpha = ca.atan(self.l_r / (self.l_r + self.l_f) * ca.tan(delta))  # eq. 2.7e
+        s_dot = v * ca.cos(phi + alpha) / (1 - kappa * d)  # eq. 2.7a
+        d_dot = v * ca.sin(phi + alpha)  # eq. 2.7b
+        phi_dot = v / self.l_r * ca.sin(alpha) - kappa * s_dot  # eq. 2.7c
+        return ca.vertcat(s_dot, accel, d_dot, phi_dot)  # eq. 2.7d: v_dot = a
+
+    @staticmethod
+    def state_from_obs(ego_obs: np.ndarray) -> np.ndarray:
+        s, d, _, _, speed, heading = (float(x) for x in ego_obs[:6])
+        return np.array([s, speed, d, heading])
+
+    def step(self, x: np.ndarray, u: np.ndarray, s_offset: float = 0.0) -> np.ndarray:
+        return np.asarray(self.f(x, u, s_offset)).ravel()
+
+    def rollout(self, x0: np.ndarray, u: np.ndarray, s_offset: float = 0.0) -> np.ndarray:
+        out = np.empty((len(u) + 1, 4))
+        out[0] = x0
+        for k, uk in enumerate(u):
+            out[k + 1] = self.step(out[k], uk, s_offset)
+        return out
+
+    def linearize(
+        self, x: np.ndarray, u: np.ndarray, s_offset: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A_k, B_k, c_k of x+ ~ A_k x + B_k u + c_k around (x_k, u_k), batched over k."""
+        n = len(u)
+        if n not in self._jac_map:
+            self._jac_map[n] = self.f_jac.map(n)
+        f, jx, ju = self._jac_map[n](x[:n].T, u.T, s_offset)
+        f = np.asarray(f).T
+        a = np.asarray(jx).reshape(4, n, 4).transpose(1, 0, 2)
+        b = np.asarray(ju).reshape(4, n, 2).transpose(1, 0, 2)
+        c = f - np.einsum("kij,kj->ki", a, x[:n]) - np.einsum("kij,kj->ki", b, u)
+        return a, b, c
+
+    def speed(self, x: np.ndarray) -> np.ndarray:
+        return x[..., 1] * np.cos(x[..., 3])
+
+    def footprint_half(self, x: np.ndarray, pad: float) -> tuple[np.ndarray, np.ndarray]:
+        """Half extents of the rotated footprint along s and d, for a heading error up to
+        |phi| + pad (the padding of DESIGN.md section 4, note 2)."""
+        phi = np.abs(x[:, 3]) + pad
+        half_s = self.length / 2 * np.cos(phi) + self.width / 2 * np.sin(phi)
+        half_d = self.length / 2 * np.sin(phi) + self.width / 2 * np.cos(phi)
+        return half_s, half_d
+
+    def steady_steering(self, s: float, d: float) -> tuple[float, float]:
+        """(delta, phi) that follow the lane at (s, d): the course along the lane, phi_dot = 0."""
+        kappa = self.kappa if s >= self.curve_start else 0.0
+        alpha = float(np.arcsin(np.clip(self.l_r * kappa / (1 - kappa * d), -1, 1)))
+        delta = float(np.arctan((self.l_r + self.l_f) / self.l_r * np.tan(alpha)))
+        return delta, -alpha
+
+    def cruise(self, x0: np.ndarray, n: int, d_ref: float, v_ref: float) -> tuple[np.ndarray, np.ndarray]:
+        u = np.zeros((n, 2))
+        x = np.empty((n + 1, 4))
+        x[0] = x0
+        for k in range(n):
+            delta_ff, phi_ff = self.steady_steering(x[k, 0], x[k, 2])
+            a = np.clip(0.5 * (v_ref - x[k, 1]), self.u_min[0], self.u_max[0])
+            delta = delta_ff - 0.004 * (x[k, 2] - d_ref) - 0.15 * (x[k, 3] - phi_ff)
+            u[k] = (a, np.clip(delta, self.u_min[1], self.u_max[1]))
+            x[k + 1] = self.step(x[k], u[k])
+        return x, u
+
+
+def make_model(env: GridMPCHighwayEnv) -> PointMassModel | BicycleModel:
+    """The planner's model of the env's EV."""
+    return PointMassModel(env) if env.config.ego.model == "point_mass" else BicycleModel(env)

@@ -1,0 +1,166 @@
+"""One grid MPC, SMPC (eq. 2.14) or FMPC (eq. 2.15): build once, solve every step.
+
+Linear (point-mass) problems are one QP. Nonlinear (bicycle) problems are solved by
+sequential quadratic programming: linearize the casadi model along the current guess,
+solve the QP with OSQP, roll the exact model out with its inputs, repeat. Either way a
+solution counts as feasible only if the EXACT model, driven by the solution's inputs,
+satisfies every constraint within ``constraint_tolerance``: the EV footprint (its real
+heading, no padding) inside each step's region, the state bounds and the terminal set.
+A solver failure of any kind is reported as infeasible, never raised.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from agents.ev_model import BicycleModel, PointMassModel
+from agents.qp import MPCQP
+from agents.settings import MPCWeights, SolverSettings
+from gridmpc_env.grid.region import Regions
+
+
+class MPCSolution(NamedTuple):
+    feasible: bool
+    u: np.ndarray
+    """Inputs u_0 .. u_{N-1}, shape (N, 2)."""
+    x: np.ndarray
+    """States x_0 .. x_N of the exact model under ``u``, shape (N + 1, 4)."""
+    reason: str
+    """Empty when feasible; otherwise why not (no region, solver status, verification)."""
+    solve_ms: float
+    iterations: int
+
+
+class Terminal(NamedTuple):
+    """The FMPC's terminal safe set (thesis 3.3)."""
+
+    max_speed: float
+    """Speed of the nearest TV ahead in the EV's lane, v_TV* [m/s] (inf if none)."""
+    steering: float
+    """Steering that follows the lane (0 on straight roads) [rad] (bicycle)."""
+    heading: float
+    """Heading error that follows the lane (0 on straight roads) [rad] (bicycle)."""
+
+
+class GridMPC:
+    """An MPC on the grid's admissible regions, for the point-mass or the bicycle model."""
+
+    def __init__(
+        self,
+        model: PointMassModel | BicycleModel,
+        horizon: int,
+        weights: MPCWeights,
+        solver: SolverSettings,
+        heading_pad: float = 0.0,
+    ) -> None:
+        self.model = model
+        self.n = horizon
+        self.settings = solver
+        self.heading_pad = heading_pad
+        lateral_range = float(model.u_max[1])
+        q = np.array([0.0, weights.speed, weights.lateral, weights.lateral_rate])
+        if isinstance(model, BicycleModel):
+            q[3] *= 100.0  # phi [rad] is ~10x smaller than v_d [m/s]
+        r = np.array([weights.accel, weights.lateral_input / lateral_range**2])
+        self.qp = MPCQP(horizon, q, r, weights.terminal * q, solver)
+
+    def solve(
+        self,
+        x0: np.ndarray,
+        regions: Regions,
+        d_ref: float,
+        v_ref: float,
+        guess: tuple[np.ndarray, np.ndarray],
+        terminal: Terminal | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> MPCSolution:
+        """Solve from x0 on ``regions`` (one per step 1..N) toward (d_ref, v_ref).
+
+        Args:
+            guess: states x_0..x_N (N + 1, 4) and inputs (N, 2) to linearize around and
+                warm-start from (the shifted previous solution).
+            terminal: the terminal set (FMPC) or None (SMPC).
+            rng: source of the fault-injection draws.
+        """
+        start = time.perf_counter()
+        n, model = self.n, self.model
+        # Solve in coordinates relative to the EV's s: absolute s of hundreds of metres would
+        # spoil the QP's conditioning (OSQP's tolerances are relative).
+        s0 = float(x0[0])
+        shift = np.array([s0, 0.0, 0.0, 0.0])
+        x0 = x0 - shift
+        x_bar, u_bar = guess[0] - shift, guess[1]
+        regions = regions._replace(b=regions.b - regions.a[..., 0] * s0)
+        if not regions.valid.all():
+            return self._fail(f"no admissible region at step {int(np.argmin(regions.valid)) + 1}", start, 0)
+        if self.settings.fail_rate > 0 and rng is not None and rng.random() < self.settings.fail_rate:
+            return self._fail("injected solver fault", start, 0)
+        half_s, half_d = model.footprint_half(x_bar[1:], self.heading_pad)
+        region_b = regions.b - np.abs(regions.a[..., 0]) * half_s[:, None] - np.abs(regions.a[..., 1]) * half_d[:, None]
+        x_ref = np.tile([0.0, v_ref, d_ref, 0.0], (n, 1))
+        bounds_x, bounds_u = self._bounds(terminal)
+        if terminal is not None and isinstance(model, BicycleModel):
+            x_ref[-1, 3] = terminal.heading
+        iterations = 0
+        u = u_bar
+        for _ in range(1 if model.linear else self.settings.sqp_iterations):
+            dynamics = model.linearize(x_bar, u_bar, s0)
+            result = self.qp.solve(
+                x0, dynamics, x_ref, bounds_x, bounds_u, regions.a, region_b, guess=(x_bar[1:], u_bar)
+            )
+            iterations += result.iterations
+            if not result.solved:
+                return self._fail(f"solver: {result.status}", start, iterations)
+            u = np.clip(result.u, model.u_min, model.u_max)
+            step = np.abs(u - u_bar).max()
+            u_bar, x_bar = u, model.rollout(x0, u, s0)
+            if step < 1e-4:
+                break
+        x = model.rollout(x0, u, s0)
+        violation = self._violation(x, u, regions, bounds_x, bounds_u)
+        if violation:
+            return self._fail(f"verification: {violation}", start, iterations, u, x + shift)
+        return MPCSolution(True, u, x + shift, "", (time.perf_counter() - start) * 1e3, iterations)
+
+    def _bounds(self, terminal: Terminal | None):
+        n, model = self.n, self.model
+        x_lo, x_hi = np.tile(model.x_min, (n, 1)), np.tile(model.x_max, (n, 1))
+        u_lo, u_hi = np.tile(model.u_min, (n, 1)), np.tile(model.u_max, (n, 1))
+        if terminal is not None:
+            x_hi[-1, 1] = min(x_hi[-1, 1], max(terminal.max_speed, model.x_min[1]))
+            if isinstance(model, BicycleModel):
+                x_lo[-1, 3] = x_hi[-1, 3] = terminal.heading
+                u_lo[-1, 1] = u_hi[-1, 1] = terminal.steering
+            else:
+                x_lo[-1, 3] = x_hi[-1, 3] = 0.0  # v_d = 0 in the terminal set
+        return (x_lo, x_hi), (u_lo, u_hi)
+
+    def _violation(self, x, u, regions: Regions, bounds_x, bounds_u) -> str:
+        """What the exact trajectory violates beyond the tolerance ('' if nothing)."""
+        tol = self.settings.constraint_tolerance
+        states = x[1:]
+        if np.any(states < bounds_x[0] - tol) or np.any(states > bounds_x[1] + tol):
+            k = int(np.argmax(np.any((states < bounds_x[0] - tol) | (states > bounds_x[1] + tol), axis=1)))
+            return f"state bounds at step {k + 1}"
+        if np.any(u < bounds_u[0] - tol) or np.any(u > bounds_u[1] + tol):
+            return "input bounds"
+        half_s, half_d = self.model.footprint_half(states, 0.0)  # the real footprint
+        lhs = (
+            regions.a[..., 0] * states[:, None, 0]
+            + regions.a[..., 1] * states[:, None, 2]
+            + np.abs(regions.a[..., 0]) * half_s[:, None]
+            + np.abs(regions.a[..., 1]) * half_d[:, None]
+        )
+        outside = np.any(lhs > regions.b + tol, axis=1)
+        if outside.any():
+            return f"footprint leaves the region at step {int(np.argmax(outside)) + 1}"
+        return ""
+
+    def _fail(self, reason: str, start: float, iterations: int, u=None, x=None) -> MPCSolution:
+        n = self.n
+        u = np.full((n, 2), np.nan) if u is None else u
+        x = np.full((n + 1, 4), np.nan) if x is None else x
+        return MPCSolution(False, u, x, reason, (time.perf_counter() - start) * 1e3, iterations)

@@ -1,0 +1,279 @@
+"""The grid-based SMPC, alone or guarded by the FMPC (thesis Fig. 3.16).
+
+Composition, not inheritance (STYLE.md 7): :class:`GridMPCAgent` owns the grid
+pipeline, the lane policy, one SMPC and (for ``smpc_fmpc``) one FMPC, and decides per
+step which input to apply:
+
+1. solve the SMPC on the POG/BOG regions;
+2. if feasible, predict x_1 = f(x_0, u_SMPC(0)) and solve the FMPC from x_1 on the
+   worst-case regions, ending in the terminal safe set;
+3. if both are feasible, apply u_SMPC(0) and store the FMPC sequence as the failsafe;
+   otherwise apply the stored failsafe's next input and shift it; past its end, apply
+   the terminal control law (keep the lane, brake to the terminal speed).
+
+At the first step an FMPC from x_0 provides the initial failsafe (Assumptions 3 / 6).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Literal
+
+import numpy as np
+
+from agents.ev_model import BicycleModel, make_model
+from agents.lane_policy import ReferenceLanePolicy
+from agents.mpc import GridMPC, MPCSolution, Terminal
+from agents.settings import PlannerSettings
+from gridmpc_env.env import GridMPCHighwayEnv
+from gridmpc_env.grid.pipeline import GridPipeline, PlannerGrids
+from gridmpc_env.grid.region import Regions
+from gridmpc_env.observation import TV_FEATURES
+
+_TV = {name: i for i, name in enumerate(TV_FEATURES)}
+Mode = Literal["smpc", "smpc_fmpc"]
+
+
+class GridMPCAgent:
+    """SB3-style PolicyPredictor: ``predict(obs) -> (action, None)``; ``reset()`` per episode."""
+
+    def __init__(self, env: GridMPCHighwayEnv, settings: PlannerSettings, mode: Mode = "smpc_fmpc") -> None:
+        self.env = env
+        self.settings = settings
+        self.mode = mode
+        cfg = env.config
+        self.dt = cfg.dt
+        self.model = make_model(env)
+        grid = cfg.observation.grid
+        if settings.p_threshold is not None:
+            grid = type(grid)(**{**grid.__dict__, "p_threshold": settings.p_threshold})
+        self.pipeline = GridPipeline(
+            grid,
+            settings.regions,
+            env.tv_dynamics,
+            env.geometry.width,
+            env.geometry.lane_width,
+            env.geometry.lanes,
+            (cfg.ego.length, cfg.ego.width),
+            (settings.horizon_smpc, settings.horizon_fmpc),
+            np.array(cfg.tv_model.observation_noise_bound),
+        )
+        self.smpc = GridMPC(self.model, settings.horizon_smpc, settings.smpc, settings.solver, settings.heading_pad)
+        self.fmpc = GridMPC(self.model, settings.horizon_fmpc, settings.fmpc, settings.solver, settings.heading_pad)
+        start_lane = env.geometry.lane_index(cfg.ego.d)
+        initial = start_lane if cfg.ego.reference_lane is None else cfg.ego.reference_lane
+        self.lane_policy = ReferenceLanePolicy(
+            settings.lane_policy, env.geometry.lanes, env.geometry.lane_width, initial
+        )
+        self.rng = np.random.default_rng(0)
+        space = env.observer.space()
+        self._shapes = {key: space[key].shape for key in ("ego", "tvs")}
+        self.last_step_info: dict[str, Any] = {}
+        self.reset()
+
+    # --- PolicyPredictor ---------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the previous episode (warm starts, failsafe, reference lane)."""
+        self.lane_policy.reset()
+        self.previous_smpc: MPCSolution | None = None
+        self.previous_fmpc: MPCSolution | None = None
+        self.failsafe: np.ndarray | None = None
+        """Inputs still to apply if the SMPC cannot be certified, (k, 2)."""
+        self.failsafe_states: np.ndarray | None = None
+        self.steps = 0
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """The normalized action for ``observation`` (a single env, or a batch of one)."""
+        batched = np.ndim(observation["ego"]) == 2
+        if batched:
+            if observation["ego"].shape[0] != 1:
+                count = observation["ego"].shape[0]
+                raise ValueError(f"the planner drives one env: got a batch of {count} observations")
+            observation = {k: v[0] for k, v in observation.items()}
+        if episode_start is not None and bool(np.asarray(episode_start).ravel()[0]):
+            self.reset()
+        self._check_observation(observation)
+        u = self.plan(observation)
+        action = self.env.actions.to_normalized(u).astype(np.float32)
+        return (action[None] if batched else action), state
+
+    # --- one planning step ---------------------------------------------------------------
+    def plan(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        t_start = time.perf_counter()
+        x0 = self.model.state_from_obs(obs["ego"])
+        tvs = obs["tvs"]
+        lane = self.lane_policy.update(float(x0[0]), tvs)
+        d_ref = float(self.env.geometry.lane_centre(lane))
+        v_ref = self.env.config.ego.reference_speed
+        n_s, n_f = self.settings.horizon_smpc, self.settings.horizon_fmpc
+        smpc_guess = self._guess(self.previous_smpc, x0, n_s, d_ref, v_ref)
+        info: dict[str, Any] = {"reference_lane": lane}
+        if self.steps == 0 and self.mode == "smpc_fmpc":
+            # Assumptions 3 / 6: an initial failsafe, an FMPC from x_0 itself.
+            guess = self._guess(None, x0, n_f, self._lane_centre(float(x0[2])), self._safe_speed(x0, tvs))
+            initial_grids = self._grids(tvs, smpc_guess, guess, fmpc_offset=0)
+            initial = self._solve_fmpc(x0, initial_grids.fmpc_regions, guess, tvs)
+            info["initial_failsafe"] = initial.feasible
+            if initial.feasible:
+                self._store_failsafe(initial)
+        x1_guess = smpc_guess[0][1]  # the FMPC starts at x_1 (Fig. 3.16)
+        fmpc_guess = self._guess(
+            self.previous_fmpc, x1_guess, n_f, self._lane_centre(float(x1_guess[2])), self._safe_speed(x1_guess, tvs)
+        )
+        grids = self._grids(tvs, smpc_guess, fmpc_guess, fmpc_offset=1)
+        info.update(grid_ms=grids.grid_ms, hull_ms=grids.hull_ms)
+        smpc = self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, smpc_guess, rng=self.rng)
+        fmpc: MPCSolution | None = None
+        if self.mode == "smpc":
+            if smpc.feasible:
+                applied, u = "smpc", smpc.u[0]
+                self.previous_smpc = smpc
+                self.failsafe = smpc.u[1:]  # SMPC alone falls back on its own last plan
+            else:
+                applied, u = self._fallback(x0, tvs)
+        elif smpc.feasible:
+            x1 = self.model.step(x0, smpc.u[0])
+            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, self._fmpc_guess_from(x1, smpc, tvs), tvs)
+            if fmpc.feasible:
+                applied, u = "smpc", smpc.u[0]
+                self.previous_smpc = smpc
+                self._store_failsafe(fmpc)
+            else:
+                applied, u = self._fallback(x0, tvs)
+        else:
+            applied, u = self._fallback(x0, tvs)
+        if not smpc.feasible:
+            self.previous_smpc = None
+        info.update(self._step_info(smpc, fmpc, applied, grids))
+        info["total_ms"] = (time.perf_counter() - t_start) * 1e3
+        self.last_step_info = info
+        self.steps += 1
+        return np.clip(u, self.model.u_min, self.model.u_max)
+
+    # --- helpers ---------------------------------------------------------------------------
+    def _solve_fmpc(self, x_start, regions: Regions, guess, tvs) -> MPCSolution:
+        d_ref = self._lane_centre(float(x_start[2]))
+        terminal = self._terminal(x_start, guess[0][-1], tvs)
+        return self.fmpc.solve(x_start, regions, d_ref, terminal.max_speed, guess, terminal, rng=self.rng)
+
+    def _fmpc_guess_from(self, x1, smpc: MPCSolution, tvs):
+        """FMPC warm start: the previous failsafe shifted, else the SMPC's plan from x_1."""
+        n = self.settings.horizon_fmpc
+        if self.previous_fmpc is not None and self.previous_fmpc.feasible:
+            return self._guess(self.previous_fmpc, x1, n, self._lane_centre(float(x1[2])), self._safe_speed(x1, tvs))
+        u = np.concatenate([smpc.u[1:], np.repeat(smpc.u[-1:], max(n - len(smpc.u) + 1, 0), axis=0)])[:n]
+        return self.model.rollout(x1, u), u
+
+    def _guess(self, previous: MPCSolution | None, x0, n: int, d_ref: float, v_ref: float):
+        """Shifted previous solution rolled out from x0, or a cruise toward the references."""
+        if previous is not None and previous.feasible:
+            u = np.concatenate([previous.u[1:], previous.u[-1:]])[:n]
+            if len(u) < n:
+                u = np.concatenate([u, np.repeat(u[-1:], n - len(u), axis=0)])
+            return self.model.rollout(x0, u), u
+        return self.model.cruise(x0, n, d_ref, v_ref)
+
+    def _grids(self, tvs, smpc_guess, fmpc_guess, fmpc_offset: int) -> PlannerGrids:
+        return self.pipeline.compute(
+            tvs, _plan(self.model, smpc_guess[0][1:]), _plan(self.model, fmpc_guess[0][1:]), self.dt, fmpc_offset
+        )
+
+    def _store_failsafe(self, fmpc: MPCSolution) -> None:
+        """Keep the FMPC's inputs as the failsafe: its first input is the one to apply at
+        the next fallback (an FMPC from x_1 starts at the next step; the initial one, from
+        x_0, is only used if this very step falls back)."""
+        self.previous_fmpc = fmpc
+        self.failsafe = fmpc.u.copy()
+        self.failsafe_states = fmpc.x.copy()
+
+    def _fallback(self, x0, tvs) -> tuple[str, np.ndarray]:
+        """The next stored failsafe input, or the terminal control law past its end."""
+        if self.failsafe is not None and len(self.failsafe) > 0:
+            u = self.failsafe[0]
+            self.failsafe = self.failsafe[1:]
+            self.previous_fmpc = None  # the stored sequence, not a fresh FMPC, is now in use
+            return "failsafe", u
+        return "terminal_law", self._terminal_law(x0, tvs)
+
+    def _terminal_law(self, x, tvs) -> np.ndarray:
+        """Keep the lane and brake (at most ``terminal_brake``) to the terminal speed."""
+        speed = float(self.model.speed(x))
+        target = min(self._safe_speed(x, tvs), speed)
+        accel = float(np.clip((target - speed) / self.dt, -self.settings.terminal_brake, 0.0))
+        d_lane = self._lane_centre(float(x[2]))
+        if isinstance(self.model, BicycleModel):
+            delta_ff, phi_ff = self.model.steady_steering(float(x[0]), float(x[2]))
+            steer = delta_ff - 0.004 * (x[2] - d_lane) - 0.15 * (x[3] - phi_ff)
+            return np.array([accel, steer])
+        return np.array([accel, -0.2 * (x[2] - d_lane) - 0.8 * x[3]])
+
+    def _terminal(self, x_start, x_terminal, tvs) -> Terminal:
+        """The terminal set: speed of the nearest TV ahead of the EV (now) in the lane the
+        EV ends in; lane-following steering and heading (bicycle)."""
+        max_speed = self._safe_speed(np.array([x_start[0], 0.0, x_terminal[2], 0.0]), tvs)
+        if isinstance(self.model, BicycleModel):
+            steering, heading = self.model.steady_steering(float(x_terminal[0]), float(x_terminal[2]))
+            return Terminal(max_speed, steering, heading)
+        return Terminal(max_speed, 0.0, 0.0)
+
+    def _safe_speed(self, x, tvs) -> float:
+        """v_TV*: speed of the nearest TV ahead of state x in its lane (the speed limit if none)."""
+        lane = self.env.geometry.lane_index(float(x[2]))
+        present = tvs[:, _TV["presence"]] > 0
+        rows = tvs[present]
+        if rows.size == 0:
+            return float(self.env.config.ego.speed_bounds[1])
+        lanes = np.array([self.env.geometry.lane_index(float(d)) for d in rows[:, _TV["d"]]])
+        ahead = (lanes == lane) & (rows[:, _TV["s"]] > x[0])
+        if not ahead.any():
+            return float(self.env.config.ego.speed_bounds[1])
+        nearest = np.argmin(np.where(ahead, rows[:, _TV["s"]], np.inf))
+        return float(max(rows[nearest, _TV["v_s"]], 0.0))
+
+    def _lane_centre(self, d: float) -> float:
+        return float(self.env.geometry.lane_centre(self.env.geometry.lane_index(d)))
+
+    def _check_observation(self, obs: dict[str, np.ndarray]) -> None:
+        shapes = self._shapes
+        for key, shape in shapes.items():
+            if key not in obs:
+                raise ValueError(f"observation lacks '{key}' (expected keys {sorted(shapes)})")
+            if np.shape(obs[key]) != shape:
+                raise ValueError(f"observation['{key}'] has shape {np.shape(obs[key])}, expected {shape}")
+            if not np.all(np.isfinite(obs[key])):
+                raise ValueError(f"observation['{key}'] holds NaN or inf")
+
+    def _step_info(self, smpc: MPCSolution, fmpc: MPCSolution | None, applied: str, grids: PlannerGrids) -> dict:
+        return {
+            "smpc_feasible": smpc.feasible,
+            "smpc_reason": smpc.reason,
+            "fmpc_feasible": None if fmpc is None else fmpc.feasible,
+            "fmpc_reason": "" if fmpc is None else fmpc.reason,
+            "applied": applied,
+            "failsafe_available": self.failsafe is not None and len(self.failsafe) > 0,
+            "smpc_trajectory": smpc.x,
+            "fmpc_trajectory": None if fmpc is None else fmpc.x,
+            "smpc_regions": _regions_info(grids.smpc_regions),
+            "fmpc_regions": _regions_info(grids.fmpc_regions),
+            "bog": grids.bog,
+            "worst_case_grid": grids.worst,
+            "smpc_ms": smpc.solve_ms,
+            "fmpc_ms": 0.0 if fmpc is None else fmpc.solve_ms,
+        }
+
+
+def _plan(model, states: np.ndarray) -> np.ndarray:
+    """Pipeline plan rows [s, d, v_s] from model states."""
+    return np.stack([states[:, 0], states[:, 2], model.speed(states)], axis=-1)
+
+
+def _regions_info(regions: Regions) -> dict[str, np.ndarray]:
+    return {"valid": regions.valid, "vertices": regions.vertices, "a": regions.a, "b": regions.b, "kind": regions.kind}

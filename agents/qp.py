@@ -1,0 +1,197 @@
+"""The MPC as a sparse QP for OSQP, set up once and updated every solve (STYLE.md 2).
+
+Variables z = [x_1 .. x_N, u_0 .. u_{N-1}] with x in R^4 ([s, v, d, v_d or phi]) and
+u in R^2. Constraints, in this row order:
+
+1. dynamics   x_{k+1} - A_k x_k - B_k u_k = c_k   (x_0 enters the bounds of k = 0),
+2. state bounds on x_1 .. x_N (terminal-set bounds go here too),
+3. input bounds on u_0 .. u_{N-1},
+4. the admissible region of every step, a_kr . [s_k, d_k] <= b_kr, r = 1..4 (eq. 2.14g).
+
+The sparsity never changes: dynamics blocks are stored dense (explicit zeros included)
+so that time-varying linearizations only update values.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from agents.settings import SolverSettings
+
+NX, NU, NR = 4, 2, 4
+"""State size, input size, half-spaces per region."""
+_SOLVED = {osqp.constant("OSQP_SOLVED"), osqp.constant("OSQP_SOLVED_INACCURATE")}
+
+
+class QPResult(NamedTuple):
+    x: np.ndarray
+    """States x_1 .. x_N, shape (N, 4)."""
+    u: np.ndarray
+    """Inputs u_0 .. u_{N-1}, shape (N, 2)."""
+    status: str
+    solved: bool
+    """The solver reports (possibly inaccurately) solved; the caller still verifies."""
+    iterations: int
+
+
+class MPCQP:
+    """One OSQP instance for an N-step MPC with diagonal weights."""
+
+    def __init__(self, horizon: int, q: np.ndarray, r: np.ndarray, s: np.ndarray, settings: SolverSettings) -> None:
+        """
+        Args:
+            horizon: N.
+            q, r, s: diagonals of Q (4,), R (2,) and the terminal S (4,).
+            settings: OSQP options.
+        """
+        self.n = horizon
+        n = horizon
+        self.n_x, self.n_u = n * NX, n * NU
+        self.n_z = self.n_x + self.n_u
+        diag = np.concatenate([np.tile(q, n - 1), s, np.tile(r, n)])
+        self.p_diag = diag
+        self.p = sp.diags(diag).tocsc()
+        rows, cols, slots = self._pattern()
+        self.n_rows = int(rows.max()) + 1
+        a = sp.coo_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=(self.n_rows, self.n_z))
+        a = a.tocsc()
+        order = a.data.astype(np.int64) - 1  # CSC position -> slot
+        self.perm = np.argsort(order)  # slot -> CSC position
+        self.slots = slots
+        n = horizon
+        self.slot_a = np.array([slots["A"][(k, i, j)] for k in range(1, n) for i in range(NX) for j in range(NX)])
+        self.slot_b = np.array([slots["B"][(k, i, j)] for k in range(n) for i in range(NX) for j in range(NU)])
+        self.slot_rs = np.array([slots["Rs"][(k, r)] for k in range(n) for r in range(NR)])
+        self.slot_rd = np.array([slots["Rd"][(k, r)] for k in range(n) for r in range(NR)])
+        self.values = np.zeros(len(rows))
+        self._fixed_values()
+        a.data = self.values[order].copy()
+        self.a = a
+        self.lower = np.zeros(self.n_rows)
+        self.upper = np.zeros(self.n_rows)
+        self.solver = osqp.OSQP()
+        self.solver.setup(
+            self.p, np.zeros(self.n_z), a, np.full(self.n_rows, -np.inf), np.full(self.n_rows, np.inf),
+            eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
+            polishing=settings.polish, warm_starting=True, verbose=False,
+        )  # fmt: skip
+        self._order = order
+
+    # --- layout --------------------------------------------------------------------
+    def xi(self, k: int) -> int:
+        """Column of x_k's first entry, k = 1..N."""
+        return (k - 1) * NX
+
+    def ui(self, k: int) -> int:
+        """Column of u_k's first entry, k = 0..N-1."""
+        return self.n_x + k * NU
+
+    @property
+    def row_dyn(self) -> int:
+        return 0
+
+    @property
+    def row_state(self) -> int:
+        return self.n * NX
+
+    @property
+    def row_input(self) -> int:
+        return 2 * self.n * NX
+
+    @property
+    def row_region(self) -> int:
+        return 2 * self.n * NX + self.n * NU
+
+    def _pattern(self) -> tuple[np.ndarray, np.ndarray, dict[str, dict[tuple[int, ...], int]]]:
+        rows: list[int] = []
+        cols: list[int] = []
+        slots: dict[str, dict[tuple[int, ...], int]] = {}
+
+        def add(kind, key, row, col):
+            slots.setdefault(kind, {})[key] = len(rows)
+            rows.append(row)
+            cols.append(col)
+
+        n = self.n
+        for k in range(n):  # dynamics row block k: x_{k+1} - A_k x_k - B_k u_k
+            for i in range(NX):
+                row = k * NX + i
+                add("eye", (k, i), row, self.xi(k + 1) + i)
+                if k > 0:
+                    for j in range(NX):
+                        add("A", (k, i, j), row, self.xi(k) + j)
+                for j in range(NU):
+                    add("B", (k, i, j), row, self.ui(k) + j)
+        for k in range(n):
+            for i in range(NX):
+                add("xb", (k, i), self.row_state + k * NX + i, self.xi(k + 1) + i)
+            for j in range(NU):
+                add("ub", (k, j), self.row_input + k * NU + j, self.ui(k) + j)
+        for k in range(n):
+            for r in range(NR):
+                row = self.row_region + k * NR + r
+                add("Rs", (k, r), row, self.xi(k + 1) + 0)
+                add("Rd", (k, r), row, self.xi(k + 1) + 2)
+        return np.array(rows), np.array(cols), slots
+
+    def _fixed_values(self) -> None:
+        for kind in ("eye", "xb", "ub"):
+            for slot in self.slots[kind].values():
+                self.values[slot] = 1.0
+
+    # --- per solve -----------------------------------------------------------------
+    def solve(
+        self,
+        x0: np.ndarray,
+        dynamics: tuple[np.ndarray, np.ndarray, np.ndarray],
+        x_ref: np.ndarray,
+        bounds_x: tuple[np.ndarray, np.ndarray],
+        bounds_u: tuple[np.ndarray, np.ndarray],
+        region_a: np.ndarray,
+        region_b: np.ndarray,
+        guess: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> QPResult:
+        """Update the numbers and solve.
+
+        Args:
+            x0: current state (4,).
+            dynamics: A_k (N, 4, 4), B_k (N, 4, 2), c_k (N, 4).
+            x_ref: reference states for x_1..x_N (N, 4).
+            bounds_x: lower / upper bounds on x_1..x_N, each (N, 4).
+            bounds_u: lower / upper bounds on u_0..u_{N-1}, each (N, 2).
+            region_a, region_b: half-spaces per step, (N, 4, 2) and (N, 4).
+            guess: (x_1..x_N, u_0..u_{N-1}) to warm-start from.
+        """
+        a_k, b_k, c_k = dynamics
+        n = self.n
+        v = self.values
+        v[self.slot_a] = -np.asarray(a_k[1:]).ravel()
+        v[self.slot_b] = -np.asarray(b_k).ravel()
+        v[self.slot_rs] = region_a[..., 0].ravel()
+        v[self.slot_rd] = region_a[..., 1].ravel()
+        rhs = c_k.copy()
+        rhs[0] += a_k[0] @ x0
+        lo, up = self.lower, self.upper
+        lo[: n * NX] = up[: n * NX] = rhs.ravel()
+        lo[self.row_state : self.row_input] = bounds_x[0].ravel()
+        up[self.row_state : self.row_input] = bounds_x[1].ravel()
+        lo[self.row_input : self.row_region] = bounds_u[0].ravel()
+        up[self.row_input : self.row_region] = bounds_u[1].ravel()
+        lo[self.row_region :] = -np.inf
+        up[self.row_region :] = region_b.ravel()
+        q = -self.p_diag[: self.n_x] * x_ref.ravel()
+        self.solver.update(q=np.concatenate([q, np.zeros(self.n_u)]), l=lo, u=up, Ax=v[self._order])
+        if guess is not None:
+            self.solver.warm_start(x=np.concatenate([guess[0].ravel(), guess[1].ravel()]))
+        res = self.solver.solve()
+        status = int(res.info.status_val)
+        solved = status in _SOLVED and res.x is not None and np.all(np.isfinite(res.x))
+        z = res.x if solved else np.full(self.n_z, np.nan)
+        return QPResult(
+            z[: self.n_x].reshape(n, NX), z[self.n_x :].reshape(n, NU), str(res.info.status), bool(solved),
+            int(res.info.iter),
+        )  # fmt: skip

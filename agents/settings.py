@@ -1,0 +1,133 @@
+"""Planner settings: frozen dataclasses with units; ``configs/agents/*.yaml`` override them."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from gridmpc_env._validation import ConfigError, as_dict, build, check, deep_merge
+from gridmpc_env.grid.settings import RegionSettings
+from gridmpc_env.scenarios import config_dir, read_yaml
+
+
+@dataclass(frozen=True)
+class MPCWeights:
+    """Cost weights of one MPC (eq. 2.14a / 2.15a); states [s, v, d, v_d or phi]."""
+
+    speed: float = 1.0
+    """Weight on (v - v_ref)^2 [(m/s)^-2]."""
+    lateral: float = 0.6
+    """Weight on (d - d_ref)^2 [m^-2]."""
+    lateral_rate: float = 1.0
+    """Weight on v_d^2 (point mass) or phi^2 (bicycle) [(m/s)^-2 or rad^-2]."""
+    accel: float = 0.5
+    """Weight on the longitudinal input squared [(m/s^2)^-2]."""
+    lateral_input: float = 4.0
+    """Weight on a_d^2 (point mass) [(m/s^2)^-2]; for the bicycle it multiplies delta^2 by 1e4."""
+    terminal: float = 5.0
+    """Terminal weight S = terminal * Q [-]."""
+
+    def __post_init__(self) -> None:
+        for name in ("speed", "lateral", "lateral_rate", "accel", "lateral_input", "terminal"):
+            check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+        check(self.accel > 0 and self.lateral_input > 0, "accel", "input weights must be > 0 (strictly convex QP)")
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """OSQP options (the QPs of both MPCs, and each SQP iteration of the nonlinear ones)."""
+
+    eps_abs: float = 1e-5
+    """Absolute tolerance [-]."""
+    eps_rel: float = 1e-5
+    """Relative tolerance [-]."""
+    max_iter: int = 4000
+    """Iteration limit; reaching it counts as infeasible [-]."""
+    polish: bool = True
+    """Polish the solution (accurate active constraints)."""
+    constraint_tolerance: float = 1e-3
+    """A solution is accepted only if its simulated trajectory violates no constraint by
+    more than this [m, m/s] (a solver status alone is not trusted)."""
+    sqp_iterations: int = 3
+    """SQP iterations of the nonlinear (bicycle) problems [-]."""
+    fail_rate: float = 0.0
+    """Fault injection: fraction of solves reported as failed [-] (robustness studies)."""
+
+    def __post_init__(self) -> None:
+        check(self.eps_abs > 0 and self.eps_rel > 0, "eps_abs", "tolerances must be > 0")
+        check(self.max_iter >= 10, "max_iter", f"must be >= 10, got {self.max_iter}")
+        check(self.constraint_tolerance > 0, "constraint_tolerance", "must be > 0")
+        check(self.sqp_iterations >= 1, "sqp_iterations", f"must be >= 1, got {self.sqp_iterations}")
+        check(0.0 <= self.fail_rate <= 1.0, "fail_rate", f"must lie in [0, 1], got {self.fail_rate}")
+
+
+@dataclass(frozen=True)
+class LanePolicySettings:
+    """The thesis' reference-lane rules (4.1)."""
+
+    occupied_ahead: float = 20.0
+    """Change lane when a TV's centre is less than this far ahead in the reference lane [m]."""
+    passed_by: float = 15.0
+    """Return in front of a passed TV once the EV's centre is this far ahead of it [m]."""
+    clear_behind: float = 10.0
+    """A target lane must also be free this far behind the EV's centre [m]."""
+
+    def __post_init__(self) -> None:
+        for name in ("occupied_ahead", "passed_by", "clear_behind"):
+            check(getattr(self, name) >= 0, name, f"must be >= 0 m, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Everything the SMPC + FMPC planner needs beyond the env's own config."""
+
+    horizon_smpc: int = 12
+    """N_SMPC [-]."""
+    horizon_fmpc: int = 12
+    """N_FMPC [-]."""
+    smpc: MPCWeights = field(default_factory=MPCWeights)
+    fmpc: MPCWeights = field(default_factory=lambda: MPCWeights(speed=0.5, terminal=2.0))
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    regions: RegionSettings = field(default_factory=lambda: RegionSettings(rear_margin=4.0, front_margin=2.0))
+    lane_policy: LanePolicySettings = field(default_factory=LanePolicySettings)
+    p_threshold: float | None = None
+    """Override of the env's grid p_th (the p_th sweep); None keeps the env's value."""
+    heading_pad: float = 0.01
+    """Extra heading error [rad] assumed when padding the bicycle's footprint."""
+    terminal_brake: float = 4.0
+    """Deceleration of the terminal control law past the failsafe sequence [m/s^2]."""
+
+    def __post_init__(self) -> None:
+        check(self.horizon_smpc >= 2, "horizon_smpc", f"must be >= 2, got {self.horizon_smpc}")
+        check(self.horizon_fmpc >= 2, "horizon_fmpc", f"must be >= 2, got {self.horizon_fmpc}")
+        check(self.p_threshold is None or self.p_threshold > 0, "p_threshold", "must be > 0")
+        check(self.heading_pad >= 0, "heading_pad", f"must be >= 0 rad, got {self.heading_pad}")
+        check(self.terminal_brake > 0, "terminal_brake", f"must be > 0 m/s^2, got {self.terminal_brake}")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> PlannerSettings:
+        return build(cls, data)
+
+    def to_dict(self) -> dict[str, Any]:
+        return as_dict(self)
+
+
+AgentKind = Literal["smpc", "smpc_fmpc"]
+
+
+def load_agent_config(name_or_path: str | Path | None, overrides: Mapping[str, Any] | None = None) -> PlannerSettings:
+    """Planner settings from ``configs/agents/<name>.yaml`` or a YAML path (None: defaults)."""
+    data: dict[str, Any] = {}
+    if name_or_path is not None:
+        path = Path(name_or_path)
+        if path.suffix not in (".yaml", ".yml"):
+            path = config_dir("agents") / f"{name_or_path}.yaml"
+        if not path.is_file():
+            names = ", ".join(sorted(p.stem for p in config_dir("agents").glob("*.yaml")))
+            raise ConfigError(f"unknown agent config '{name_or_path}' (available: {names}; or give a YAML path)")
+        data = read_yaml(path)
+    if overrides:
+        data = deep_merge(data, overrides)
+    return PlannerSettings.from_dict(data)

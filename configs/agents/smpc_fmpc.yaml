@@ -1,0 +1,28 @@
+# The SMPC guarded by the FMPC (thesis Fig. 3.16). Values override agents/settings.py.
+horizon_smpc: 12          # N_SMPC [-]
+horizon_fmpc: 12          # N_FMPC [-]
+smpc:                     # SMPC cost weights (eq. 2.14a)
+  speed: 1.0              # (v - v_ref)^2 [(m/s)^-2]
+  lateral: 0.6            # (d - d_ref)^2 [m^-2]
+  lateral_rate: 1.0       # v_d^2 or (100 phi)^2
+  accel: 0.5              # a^2 [(m/s^2)^-2]
+  lateral_input: 4.0      # (a_d / a_d_max)^2 or (delta / delta_max)^2
+  terminal: 5.0           # S = terminal * Q
+fmpc:                     # FMPC cost weights (eq. 2.15a)
+  speed: 0.5
+  lateral: 0.6
+  lateral_rate: 1.0
+  accel: 0.5
+  lateral_input: 4.0
+  terminal: 2.0
+regions:
+  rear_margin: 4.0        # region's rear column behind the EV's planned rear [m]
+  front_margin: 2.0       # front column one step of travel plus this ahead [m]
+solver:
+  eps_abs: 1.0e-5
+  eps_rel: 1.0e-5
+  max_iter: 4000
+  polish: true
+  constraint_tolerance: 1.0e-3   # [m], [m/s]
+  sqp_iterations: 3
+terminal_brake: 4.0       # terminal control law's deceleration [m/s^2]
