@@ -76,7 +76,6 @@ class GridMPCAgent:
         """Forget the previous episode (warm starts, failsafe, reference lane)."""
         self.lane_policy.reset()
         self.previous_smpc: MPCSolution | None = None
-        self.previous_fmpc: MPCSolution | None = None
         self.failsafe: np.ndarray | None = None
         """Inputs still to apply if the SMPC cannot be certified, (k, 2)."""
         self.failsafe_states: np.ndarray | None = None
@@ -118,16 +117,15 @@ class GridMPCAgent:
         info: dict[str, Any] = {"reference_lane": lane}
         if self.steps == 0 and self.mode == "smpc_fmpc":
             # Assumptions 3 / 6: an initial failsafe, an FMPC from x_0 itself.
-            guess = self._guess(None, x0, n_f, self._lane_centre(float(x0[2])), self._safe_speed(x0, tvs))
+            guess = self._terminal_law_rollout(x0, n_f, tvs)
             initial_grids = self._grids(tvs, smpc_guess, guess, fmpc_offset=0)
             initial = self._solve_fmpc(x0, initial_grids.fmpc_regions, guess, tvs)
             info["initial_failsafe"] = initial.feasible
             if initial.feasible:
                 self._store_failsafe(initial)
-        x1_guess = smpc_guess[0][1]  # the FMPC starts at x_1 (Fig. 3.16)
-        fmpc_guess = self._guess(
-            self.previous_fmpc, x1_guess, n_f, self._lane_centre(float(x1_guess[2])), self._safe_speed(x1_guess, tvs)
-        )
+        # The FMPC starts at x_1 (Fig. 3.16); its regions are built around its own guess.
+        x1_guess = self.model.step(x0, smpc_guess[1][0])
+        fmpc_guess = self._fmpc_guess(x1_guess, tvs)
         grids = self._grids(tvs, smpc_guess, fmpc_guess, fmpc_offset=1)
         info.update(grid_ms=grids.grid_ms, hull_ms=grids.hull_ms)
         smpc = self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, smpc_guess, rng=self.rng)
@@ -135,23 +133,29 @@ class GridMPCAgent:
         if self.mode == "smpc":
             if smpc.feasible:
                 applied, u = "smpc", smpc.u[0]
-                self.previous_smpc = smpc
                 self.failsafe = smpc.u[1:]  # SMPC alone falls back on its own last plan
             else:
                 applied, u = self._fallback(x0, tvs)
         elif smpc.feasible:
             x1 = self.model.step(x0, smpc.u[0])
-            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, self._fmpc_guess_from(x1, smpc, tvs), tvs)
+            guess = self._fmpc_guess(x1, tvs)
+            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs)
+            if not fmpc.feasible and fmpc.reason.startswith("no admissible region"):
+                # Its guess ran into the worst case: try once more around a braking plan.
+                braking = self._terminal_law_rollout(x1, n_f, tvs)
+                retry = self._grids(tvs, smpc_guess, braking, fmpc_offset=1)
+                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs)
+                grids = grids._replace(
+                    fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions
+                )
             if fmpc.feasible:
                 applied, u = "smpc", smpc.u[0]
-                self.previous_smpc = smpc
                 self._store_failsafe(fmpc)
             else:
                 applied, u = self._fallback(x0, tvs)
         else:
             applied, u = self._fallback(x0, tvs)
-        if not smpc.feasible:
-            self.previous_smpc = None
+        self.previous_smpc = smpc if smpc.feasible else None
         info.update(self._step_info(smpc, fmpc, applied, grids))
         info["total_ms"] = (time.perf_counter() - t_start) * 1e3
         self.last_step_info = info
@@ -162,22 +166,36 @@ class GridMPCAgent:
     def _solve_fmpc(self, x_start, regions: Regions, guess, tvs) -> MPCSolution:
         d_ref = self._lane_centre(float(x_start[2]))
         terminal = self._terminal(x_start, guess[0][-1], tvs)
-        return self.fmpc.solve(x_start, regions, d_ref, terminal.max_speed, guess, terminal, rng=self.rng)
+        v_ref = min(self.env.config.ego.reference_speed, terminal.max_speed)
+        return self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng)
 
-    def _fmpc_guess_from(self, x1, smpc: MPCSolution, tvs):
-        """FMPC warm start: the previous failsafe shifted, else the SMPC's plan from x_1."""
+    def _fmpc_guess(self, x1, tvs):
+        """FMPC warm start from x_1: the stored failsafe from the next step on (it is what
+        the FMPC must improve on), extended by the terminal law; else the terminal law."""
         n = self.settings.horizon_fmpc
-        if self.previous_fmpc is not None and self.previous_fmpc.feasible:
-            return self._guess(self.previous_fmpc, x1, n, self._lane_centre(float(x1[2])), self._safe_speed(x1, tvs))
-        u = np.concatenate([smpc.u[1:], np.repeat(smpc.u[-1:], max(n - len(smpc.u) + 1, 0), axis=0)])[:n]
-        return self.model.rollout(x1, u), u
+        if self.failsafe is None or len(self.failsafe) < 2:
+            return self._terminal_law_rollout(x1, n, tvs)
+        u = self.failsafe[1 : n + 1]
+        x = self.model.rollout(x1, u)
+        if len(u) < n:
+            tail_x, tail_u = self._terminal_law_rollout(x[-1], n - len(u), tvs)
+            x, u = np.concatenate([x, tail_x[1:]]), np.concatenate([u, tail_u])
+        return x, u
+
+    def _terminal_law_rollout(self, x_start, n: int, tvs):
+        """States (n + 1, 4) and inputs (n, 2) of the terminal control law from x_start."""
+        x = np.empty((n + 1, 4))
+        u = np.empty((n, 2))
+        x[0] = x_start
+        for k in range(n):
+            u[k] = np.clip(self._terminal_law(x[k], tvs), self.model.u_min, self.model.u_max)
+            x[k + 1] = self.model.step(x[k], u[k])
+        return x, u
 
     def _guess(self, previous: MPCSolution | None, x0, n: int, d_ref: float, v_ref: float):
         """Shifted previous solution rolled out from x0, or a cruise toward the references."""
         if previous is not None and previous.feasible:
             u = np.concatenate([previous.u[1:], previous.u[-1:]])[:n]
-            if len(u) < n:
-                u = np.concatenate([u, np.repeat(u[-1:], n - len(u), axis=0)])
             return self.model.rollout(x0, u), u
         return self.model.cruise(x0, n, d_ref, v_ref)
 
@@ -190,7 +208,6 @@ class GridMPCAgent:
         """Keep the FMPC's inputs as the failsafe: its first input is the one to apply at
         the next fallback (an FMPC from x_1 starts at the next step; the initial one, from
         x_0, is only used if this very step falls back)."""
-        self.previous_fmpc = fmpc
         self.failsafe = fmpc.u.copy()
         self.failsafe_states = fmpc.x.copy()
 
@@ -199,7 +216,6 @@ class GridMPCAgent:
         if self.failsafe is not None and len(self.failsafe) > 0:
             u = self.failsafe[0]
             self.failsafe = self.failsafe[1:]
-            self.previous_fmpc = None  # the stored sequence, not a fresh FMPC, is now in use
             return "failsafe", u
         return "terminal_law", self._terminal_law(x0, tvs)
 
@@ -226,13 +242,14 @@ class GridMPCAgent:
 
     def _safe_speed(self, x, tvs) -> float:
         """v_TV*: speed of the nearest TV ahead of state x in its lane (the speed limit if none)."""
-        lane = self.env.geometry.lane_index(float(x[2]))
-        present = tvs[:, _TV["presence"]] > 0
-        rows = tvs[present]
+        geometry = self.env.geometry
+        centre = float(geometry.lane_centre(geometry.lane_index(float(x[2]))))
+        rows = tvs[tvs[:, _TV["presence"]] > 0]
         if rows.size == 0:
             return float(self.env.config.ego.speed_bounds[1])
-        lanes = np.array([self.env.geometry.lane_index(float(d)) for d in rows[:, _TV["d"]]])
-        ahead = (lanes == lane) & (rows[:, _TV["s"]] > x[0])
+        # A TV is in the lane when its body overlaps the lane (also in mid lane change).
+        in_lane = np.abs(rows[:, _TV["d"]] - centre) < (geometry.lane_width + rows[:, _TV["width"]]) / 2
+        ahead = in_lane & (rows[:, _TV["s"]] > x[0])
         if not ahead.any():
             return float(self.env.config.ego.speed_bounds[1])
         nearest = np.argmin(np.where(ahead, rows[:, _TV["s"]], np.inf))
