@@ -24,7 +24,7 @@ from agents.settings import SolverSettings
 
 NX, NU, NR = 4, 2, 4
 """State size, input size, half-spaces per region."""
-_SOLVED = {osqp.constant("OSQP_SOLVED"), osqp.constant("OSQP_SOLVED_INACCURATE")}
+_SOLVED = {int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)}
 
 
 class QPResult(NamedTuple):
@@ -187,7 +187,7 @@ class MPCQP:
         self.solver.update(q=np.concatenate([q, np.zeros(self.n_u)]), l=lo, u=up, Ax=v[self._order])
         if guess is not None:
             self.solver.warm_start(x=np.concatenate([guess[0].ravel(), guess[1].ravel()]))
-        res = self.solver.solve()
+        res = self.solver.solve(raise_error=False)  # a failed solve is a status, never an exception
         status = int(res.info.status_val)
         solved = status in _SOLVED and res.x is not None and np.all(np.isfinite(res.x))
         z = res.x if solved else np.full(self.n_z, np.nan)

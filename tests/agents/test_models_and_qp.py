@@ -1,0 +1,103 @@
+"""EV prediction models reproduce the env (Assumption 4); the QP equals an independent solve."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from agents.ev_model import BicycleModel, PointMassModel, make_model
+from agents.qp import MPCQP
+from agents.settings import SolverSettings
+from gridmpc_env.env import unwrap
+
+
+@pytest.mark.parametrize(("scenario", "start_s"), [("thesis_linear_lk", 10.0), ("thesis_bicycle_lc", 10.0),
+                                                   ("thesis_curved_two_tv", 185.0)])  # fmt: skip
+def test_model_reproduces_the_env(scenario: str, start_s: float) -> None:
+    env = gym.make("gridmpc-highway-v0", scenario=scenario, config={"tvs": []})
+    base = unwrap(env)
+    env.reset(seed=0)
+    base.ego.state[0] = start_s  # the curved case crosses the start of the arc at 200 m
+    model = make_model(base)
+    assert isinstance(model, PointMassModel if base.config.ego.model == "point_mass" else BicycleModel)
+    rng = np.random.default_rng(0)
+    x = base.ego.state.copy()
+    for _ in range(40):
+        u = rng.uniform(model.u_min * 0.6, model.u_max * 0.6)
+        predicted = model.step(x, u)
+        env.step(base.actions.to_normalized(u))
+        np.testing.assert_allclose(base.ego.state, predicted, atol=1e-9)
+        x = base.ego.state.copy()
+
+
+def test_bicycle_linearization_matches_finite_differences() -> None:
+    base = unwrap(gym.make("gridmpc-highway-v0", scenario="thesis_curved_two_tv"))
+    model = BicycleModel(base)
+    x = np.array([[250.0, 27.0, 2.0, 0.01]])
+    u = np.array([[0.5, 0.01]])
+    a, b, c = model.linearize(x, u)
+    eps = 1e-6
+    for j in range(4):
+        dx = np.zeros(4)
+        dx[j] = eps
+        fd = (model.step(x[0] + dx, u[0]) - model.step(x[0] - dx, u[0])) / (2 * eps)
+        np.testing.assert_allclose(a[0][:, j], fd, atol=1e-6)
+    np.testing.assert_allclose(a[0] @ x[0] + b[0] @ u[0] + c[0], model.step(x[0], u[0]), atol=1e-9)
+
+
+def test_tiny_qp_equals_an_independent_solution() -> None:
+    """The sparse OSQP problem against scipy's SLSQP on the condensed (input-only) problem."""
+    n, dt = 5, 0.2
+    a = np.array([[1, dt, 0, 0], [0, 1, 0, 0], [0, 0, 1, dt], [0, 0, 0, 1.0]])
+    b = np.array([[0.5 * dt * dt, 0], [dt, 0], [0, 0.5 * dt * dt], [0, dt]])
+    q, r = np.array([0.0, 1.0, 0.6, 1.0]), np.array([0.5, 4.0])
+    qp = MPCQP(n, q, r, 5 * q, SolverSettings(eps_abs=1e-8, eps_rel=1e-8))
+    x0 = np.array([0.0, 26.0, 1.75, 0.0])
+    x_ref = np.tile([0.0, 30.0, 5.25, 0.0], (n, 1))
+    bounds_x = np.tile([-np.inf, 0.0, 1.0, -1.5], (n, 1)), np.tile([np.inf, 40.0, 6.0, 1.5], (n, 1))
+    bounds_u = np.tile([-6.0, -1.0], (n, 1)), np.tile([3.0, 1.0], (n, 1))
+    region_a = np.tile(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]), (n, 1, 1))
+    region_b = np.tile([1e3, 1e3, 4.0, -1.0], (n, 1))  # d in [1, 4]: the reference 5.25 is cut off
+    dyn = (np.tile(a, (n, 1, 1)), np.tile(b, (n, 1, 1)), np.zeros((n, 4)))
+    res = qp.solve(x0, dyn, x_ref, bounds_x, bounds_u, region_a, region_b)
+    assert res.solved
+
+    def roll(u):
+        x, out = x0, []
+        for k in range(n):
+            x = a @ x + b @ u[2 * k : 2 * k + 2]
+            out.append(x)
+        return np.array(out)
+
+    def cost(u):
+        e = roll(u) - x_ref
+        w = np.tile(q, (n, 1))
+        w[-1] = 5 * q
+        return np.sum(w * e * e) + np.sum(np.tile(r, n) * u * u)
+
+    cons = [
+        {"type": "ineq", "fun": lambda u: 4.0 - roll(u)[:, 2]},
+        {"type": "ineq", "fun": lambda u: roll(u)[:, 2] - 1.0},
+        {"type": "ineq", "fun": lambda u: 1.5 - np.abs(roll(u)[:, 3])},
+    ]
+    ref = minimize(cost, np.zeros(2 * n), method="SLSQP", bounds=[(-6, 3), (-1, 1)] * n, constraints=cons,
+                   options={"ftol": 1e-14, "maxiter": 1000})  # fmt: skip
+    np.testing.assert_allclose(res.u, ref.x.reshape(n, 2), atol=1e-5)
+    assert res.x[:, 2].max() <= 4.0 + 1e-6  # the region bound is active
+
+
+def test_infeasible_qp_is_reported_not_raised() -> None:
+    n = 4
+    qp = MPCQP(n, np.array([0.0, 1, 1, 1]), np.array([1.0, 1]), np.array([0.0, 1, 1, 1]), SolverSettings())
+    a = np.tile(np.eye(4), (n, 1, 1))
+    b = np.zeros((n, 4, 2))
+    region_a = np.tile(np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]]), (n, 1, 1))
+    region_b = np.tile([1.0, 1.0, 1e3, 1e3], (n, 1))  # d in [-1, 1] but d stays at 5
+    res = qp.solve(
+        np.array([0.0, 0.0, 5.0, 0.0]), (a, b, np.zeros((n, 4))), np.zeros((n, 4)),
+        (np.full((n, 4), -np.inf), np.full((n, 4), np.inf)), (np.full((n, 2), -1.0), np.full((n, 2), 1.0)),
+        region_a, region_b,
+    )  # fmt: skip
+    assert not res.solved and "infeasible" in res.status

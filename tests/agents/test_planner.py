@@ -1,0 +1,127 @@
+"""The SMPC + FMPC agent: API, fallback logic, thesis scenarios (Fig. 3.16, chapter 4)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
+
+from agents import make_agent
+from agents.mpc import MPCSolution
+
+
+def _run(scenario: str, agent_name: str, seed: int = 0, config=None, **overrides):
+    env = gym.make("gridmpc-highway-v0", scenario=scenario, config=overrides)
+    agent = make_agent(agent_name, env, config)
+    obs, info = env.reset(seed=seed)
+    trace, done = [], False
+    while not done:
+        action, _ = agent.predict(obs)
+        assert action.dtype == np.float32 and action.shape == (2,)
+        assert np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1.0)
+        step = dict(agent.last_step_info)
+        step["ego"] = obs["ego"].copy()
+        step["tvs"] = obs["tvs"].copy()
+        trace.append(step)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    return trace, info
+
+
+@pytest.mark.parametrize("scenario", ["thesis_linear_lk", "thesis_bicycle_lc", "thesis_curved_two_tv"])
+def test_thesis_scenarios_overtake_and_return_without_collision(scenario: str) -> None:
+    outcomes = {}
+    for name in ("smpc", "smpc_fmpc"):
+        trace, info = _run(scenario, name)
+        assert not info["crashed"] and not info["offroad"], (name, info)
+        d = np.array([t["ego"][1] for t in trace])
+        s = np.array([t["ego"][0] for t in trace])
+        tv0 = np.array([t["tvs"][0, 1] for t in trace])
+        assert d.max() > 4.5 and d.min() < 2.0  # used both lanes
+        assert s[-1] > tv0[-1] + 15.0  # passed TV 1
+        applied = [t["applied"] for t in trace]
+        outcomes[name] = (d, applied, trace)
+    _, applied, trace = outcomes["smpc_fmpc"]
+    assert "failsafe" in applied  # the FMPC was infeasible at some step and the failsafe applied
+    assert all(t["fmpc_feasible"] is not None for t in trace if t["smpc_feasible"])
+
+
+def test_lane_change_of_the_point_mass_takes_about_twice_the_bicycles() -> None:
+    def lc_duration(scenario: str) -> float:
+        trace, _ = _run(scenario, "smpc")
+        d = np.array([t["ego"][1] for t in trace])
+        first = np.argmax(d > 1.75 + 0.1)
+        done = first + np.argmax(d[first:] > 5.25 - 0.1)
+        return (done - first) * 0.2
+
+    point_mass, bicycle = lc_duration("thesis_linear_lk"), lc_duration("thesis_bicycle_lc")
+    assert 1.4 < point_mass / bicycle < 3.5, (point_mass, bicycle)
+
+
+def test_blocked_lanes_make_smpc_infeasible_and_the_failsafe_is_applied() -> None:
+    # Two TVs side by side close ahead, both slower: no region ahead in either lane at some step.
+    tvs = [
+        {"s": 32.0, "d": 1.75, "speed": 18.0, "p_lk": 1.0, "p_lc": 0.0, "maneuver": "lk"},
+        {"s": 32.0, "d": 5.25, "speed": 18.0, "p_lk": 1.0, "p_lc": 0.0, "maneuver": "lk"},
+    ]
+    trace, info = _run("thesis_linear_lk", "smpc_fmpc", tvs=tvs, duration=6.0)
+    assert not info["crashed"]
+    infeasible = [t for t in trace if not t["smpc_feasible"]]
+    assert infeasible, "the blocked road never made the SMPC infeasible"
+    assert all(t["applied"] in ("failsafe", "terminal_law") for t in infeasible)
+    assert any(t["applied"] == "failsafe" for t in infeasible)
+
+
+def test_infeasible_fmpc_applies_the_stored_failsafe_input(monkeypatch) -> None:
+    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
+    agent = make_agent("smpc_fmpc", env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        action, _ = agent.predict(obs)
+        obs, *_ = env.step(action)
+    assert agent.last_step_info["applied"] == "smpc"
+    stored = agent.failsafe.copy()
+    real_solve = agent.fmpc.solve
+
+    def infeasible(*args, **kwargs) -> MPCSolution:
+        sol = real_solve(*args, **kwargs)
+        return sol._replace(feasible=False, reason="test: forced infeasible")
+
+    monkeypatch.setattr(agent.fmpc, "solve", infeasible)
+    for k in range(3):  # the failsafe is applied in order and shifted
+        action, _ = agent.predict(obs)
+        assert agent.last_step_info["applied"] == "failsafe"
+        np.testing.assert_allclose(env.unwrapped.actions.to_physical(action), stored[k], atol=1e-5)
+        obs, *_ = env.step(action)
+
+
+def test_injected_solver_faults_keep_the_agent_safe() -> None:
+    trace, info = _run("thesis_linear_lk", "smpc_fmpc", config={"solver": {"fail_rate": 0.3}})
+    assert not info["crashed"]
+    assert any("injected" in t["smpc_reason"] or "injected" in t["fmpc_reason"] for t in trace)
+
+
+def test_evaluate_policy_runs_the_agent() -> None:
+    env = Monitor(gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk", config={"duration": 4.0}))
+    agent = make_agent("smpc_fmpc", env)
+    mean, _ = evaluate_policy(agent, env, n_eval_episodes=2, deterministic=True)
+    assert np.isfinite(mean) and mean > 0
+
+
+def test_bad_names_and_observations_are_refused() -> None:
+    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
+    with pytest.raises(ValueError, match=r"unknown agent 'mpc'.*smpc_fmpc"):
+        make_agent("mpc", env)
+    with pytest.raises(ValueError, match=r"unknown config key 'solver\.tolerance'"):
+        make_agent("smpc", env, {"solver": {"tolerance": 1.0}})
+    agent = make_agent("smpc", env)
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"observation\['tvs'\] has shape"):
+        agent.predict({"ego": obs["ego"], "tvs": obs["tvs"][:3]})
+    bad = dict(obs)
+    bad["ego"] = obs["ego"].copy()
+    bad["ego"][0] = np.nan
+    with pytest.raises(ValueError, match="NaN or inf"):
+        agent.predict(bad)
