@@ -15,15 +15,15 @@ import gymnasium as gym
 
 from agents.settings import PlannerSettings, load_agent_config
 
-AGENT_NAMES = ("smpc", "smpc_fmpc")
-"""Planner agents; ``sb3:<path.zip>`` loads a stable-baselines3 policy (see baselines)."""
+AGENT_NAMES = ("smpc", "smpc_fmpc", "idm")
+"""The planner alone, the planner guarded by the FMPC, and highway-env's IDM / MOBIL."""
 
 
 def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] | PlannerSettings | None = None):
     """An agent by name for ``env`` (a gridmpc-highway-v0 env, possibly wrapped).
 
     Args:
-        name: ``smpc`` (SMPC only) or ``smpc_fmpc`` (SMPC guarded by the FMPC).
+        name: ``smpc`` (SMPC only), ``smpc_fmpc`` (SMPC guarded by the FMPC) or ``idm``.
         env: the env the agent will drive (it reads the road, the EV and TV models).
         config: planner settings: a name in ``configs/agents``, a YAML path, a dict of
             overrides or a :class:`PlannerSettings`; None uses ``configs/agents/<name>.yaml``.
@@ -33,6 +33,10 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
 
     if name not in AGENT_NAMES:
         raise ValueError(f"unknown agent '{name}' (available: {', '.join(AGENT_NAMES)})")
+    if name == "idm":
+        from agents.baselines import IDMAgent
+
+        return IDMAgent(unwrap(env))
     if isinstance(config, PlannerSettings):
         settings = config
     elif isinstance(config, Mapping):

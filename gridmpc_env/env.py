@@ -66,6 +66,7 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.observation_space = self.observer.space()  # type: ignore[assignment]
         self.renderer = Renderer(self.config.render, render_mode or "rgb_array", self.config.simulation_frequency)
         self.road = Road(network=self.geometry.build_network(), np_random=None, record_history=False)
+        self.road.neighbour_vehicles_connected_lanes = True  # see vehicles across the straight / arc boundary
         self.ego: RoadFrameVehicle
         self.tvs: list[TargetVehicle] = []
         self.time = 0.0

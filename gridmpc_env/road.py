@@ -116,7 +116,9 @@ class RoadGeometry:
                 net.add_lane(
                     "a",
                     "b",
-                    StraightLane([0.0, -d], [straight_end, -d], width=self.lane_width, line_types=line_types),
+                    StraightLane(
+                        [0.0, -d], [straight_end, -d], width=self.lane_width, line_types=line_types, speed_limit=None
+                    ),
                 )
             if self.kappa != 0.0 and self.curve_start < self.length:
                 net.add_lane("b", "c", self._arc_lane(d, line_types))
@@ -135,4 +137,5 @@ class RoadGeometry:
             clockwise=self.kappa < 0,
             width=self.lane_width,
             line_types=line_types,
+            speed_limit=None,  # no limit: the EV's reference speed governs (IDM would clip to it)
         )

@@ -174,6 +174,7 @@ class TargetVehicle(RoadFrameVehicle):
         target = lc_target_lane(self.start_lane, config.lc_direction, geometry.lanes)
         self.lc_lane = target if target is not None else self.start_lane
         self.reference_speed = config.speed if config.reference_speed is None else config.reference_speed
+        self.target_speed = self.reference_speed  # what highway-env's IDM / MOBIL assume of other vehicles
         self.accel = np.zeros(2)
         self.color = TV_COLORS[index % len(TV_COLORS)]
         self.sync_world()

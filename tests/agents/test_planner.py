@@ -125,3 +125,11 @@ def test_bad_names_and_observations_are_refused() -> None:
     bad["ego"][0] = np.nan
     with pytest.raises(ValueError, match="NaN or inf"):
         agent.predict(bad)
+
+
+def test_idm_baseline_changes_lane_and_does_not_crash() -> None:
+    for scenario in ("thesis_linear_lk", "thesis_bicycle_lc"):
+        trace, info = _run(scenario, "idm")
+        assert not info["crashed"] and not info["offroad"]
+        d = np.array([t["ego"][1] for t in trace])
+        assert d.max() - d.min() > 3.0  # MOBIL changed lane
