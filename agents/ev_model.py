@@ -26,16 +26,15 @@ class PointMassModel:
     name = "point_mass"
     linear = True
 
-    def __init__(self, env: GridMPCHighwayEnv) -> None:
+    def __init__(self, env: GridMPCHighwayEnv, edge_margin: float = 0.0) -> None:
         self.dt = env.config.dt
         self.a, self.b = (np.array(m) for m in double_integrator(self.dt))
         ego = env.config.ego
         self.u_min = np.array([ego.accel[0], ego.lateral_accel[0]])
         self.u_max = np.array([ego.accel[1], ego.lateral_accel[1]])
-        self.x_min = np.array([-np.inf, ego.speed_bounds[0], ego.width / 2, ego.lateral_speed_bounds[0]])
-        self.x_max = np.array(
-            [np.inf, ego.speed_bounds[1], env.geometry.width - ego.width / 2, ego.lateral_speed_bounds[1]]
-        )
+        half = ego.width / 2 + edge_margin  # the body stays edge_margin inside the road
+        self.x_min = np.array([-np.inf, ego.speed_bounds[0], half, ego.lateral_speed_bounds[0]])
+        self.x_max = np.array([np.inf, ego.speed_bounds[1], env.geometry.width - half, ego.lateral_speed_bounds[1]])
         self.length, self.width = ego.length, ego.width
 
     @staticmethod
@@ -91,7 +90,7 @@ class BicycleModel:
     name = "bicycle"
     linear = False
 
-    def __init__(self, env: GridMPCHighwayEnv) -> None:
+    def __init__(self, env: GridMPCHighwayEnv, edge_margin: float = 0.0) -> None:
         cfg = env.config
         self.dt = cfg.dt
         ego = cfg.ego
@@ -99,8 +98,10 @@ class BicycleModel:
         self.length, self.width = ego.length, ego.width
         self.u_min = np.array([ego.accel[0], ego.steering[0]])
         self.u_max = np.array([ego.accel[1], ego.steering[1]])
-        self.x_min = np.array([-np.inf, ego.speed_bounds[0], ego.width / 2, -0.5])
-        self.x_max = np.array([np.inf, ego.speed_bounds[1], env.geometry.width - ego.width / 2, 0.5])
+        # d keeps the unrotated body inside; the regions bound the rotated footprint.
+        half = ego.width / 2 + edge_margin
+        self.x_min = np.array([-np.inf, ego.speed_bounds[0], half, -0.5])
+        self.x_max = np.array([np.inf, ego.speed_bounds[1], env.geometry.width - half, 0.5])
         self.curve_start = env.geometry.curve_start
         self.kappa = env.geometry.kappa
         x = ca.SX.sym("x", 4)
@@ -185,6 +186,7 @@ class BicycleModel:
         return x, u
 
 
-def make_model(env: GridMPCHighwayEnv) -> PointMassModel | BicycleModel:
-    """The planner's model of the env's EV."""
-    return PointMassModel(env) if env.config.ego.model == "point_mass" else BicycleModel(env)
+def make_model(env: GridMPCHighwayEnv, edge_margin: float = 0.0) -> PointMassModel | BicycleModel:
+    """The planner's model of the env's EV (``edge_margin``: road-edge clearance [m])."""
+    model = PointMassModel if env.config.ego.model == "point_mass" else BicycleModel
+    return model(env, edge_margin)

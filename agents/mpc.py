@@ -39,6 +39,8 @@ class Terminal(NamedTuple):
 
     max_speed: float
     """Speed of the nearest TV ahead in the EV's lane, v_TV* [m/s] (inf if none)."""
+    max_s: float
+    """The EV must end behind every TV that may cut into its lane: s_N <= max_s [m] (road frame)."""
     steering: float
     """Steering that follows the lane (0 on straight roads) [rad] (bicycle)."""
     heading: float
@@ -102,8 +104,10 @@ class GridMPC:
         region_b = regions.b - np.abs(regions.a[..., 0]) * half_s[:, None] - np.abs(regions.a[..., 1]) * half_d[:, None]
         x_ref = np.tile([0.0, v_ref, d_ref, 0.0], (n, 1))
         bounds_x, bounds_u = self._bounds(terminal)
-        if terminal is not None and isinstance(model, BicycleModel):
-            x_ref[-1, 3] = terminal.heading
+        if terminal is not None:
+            bounds_x[1][-1, 0] = terminal.max_s - s0
+            if isinstance(model, BicycleModel):
+                x_ref[-1, 3] = terminal.heading
         iterations = 0
         u = u_bar
         for _ in range(1 if model.linear else self.settings.sqp_iterations):

@@ -43,7 +43,7 @@ class GridMPCAgent:
         self.mode = mode
         cfg = env.config
         self.dt = cfg.dt
-        self.model = make_model(env)
+        self.model = make_model(env, settings.edge_margin)
         grid = cfg.observation.grid
         if settings.p_threshold is not None:
             grid = type(grid)(**{**grid.__dict__, "p_threshold": settings.p_threshold})
@@ -80,6 +80,8 @@ class GridMPCAgent:
         """Inputs still to apply if the SMPC cannot be certified, (k, 2)."""
         self.failsafe_states: np.ndarray | None = None
         self.steps = 0
+        self._reach: np.ndarray | None = None
+        """Worst-case lateral reach (d_min, d_max) of every TV slot over the horizon."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
 
@@ -119,7 +121,8 @@ class GridMPCAgent:
             # Assumptions 3 / 6: an initial failsafe, an FMPC from x_0 itself.
             guess = self._terminal_law_rollout(x0, n_f, tvs)
             initial_grids = self._grids(tvs, smpc_guess, guess, fmpc_offset=0)
-            initial = self._solve_fmpc(x0, initial_grids.fmpc_regions, guess, tvs)
+            self._reach = _lateral_reach(initial_grids, tvs)
+            initial = self._solve_fmpc(x0, initial_grids.fmpc_regions, guess, tvs, _s_min_end(initial_grids, tvs, 0))
             info["initial_failsafe"] = initial.feasible
             if initial.feasible:
                 self._store_failsafe(initial)
@@ -127,6 +130,7 @@ class GridMPCAgent:
         x1_guess = self.model.step(x0, smpc_guess[1][0])
         fmpc_guess = self._fmpc_guess(x1_guess, tvs)
         grids = self._grids(tvs, smpc_guess, fmpc_guess, fmpc_offset=1)
+        self._reach = _lateral_reach(grids, tvs)
         info.update(grid_ms=grids.grid_ms, hull_ms=grids.hull_ms)
         smpc = self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, smpc_guess, rng=self.rng)
         fmpc: MPCSolution | None = None
@@ -139,12 +143,13 @@ class GridMPCAgent:
         elif smpc.feasible:
             x1 = self.model.step(x0, smpc.u[0])
             guess = self._fmpc_guess(x1, tvs)
-            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs)
+            s_end = _s_min_end(grids, tvs, 1)
+            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs, s_end)
             if not fmpc.feasible and fmpc.reason.startswith("no admissible region"):
                 # Its guess ran into the worst case: try once more around a braking plan.
                 braking = self._terminal_law_rollout(x1, n_f, tvs)
                 retry = self._grids(tvs, smpc_guess, braking, fmpc_offset=1)
-                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs)
+                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end)
                 grids = grids._replace(
                     fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions
                 )
@@ -163,9 +168,9 @@ class GridMPCAgent:
         return np.clip(u, self.model.u_min, self.model.u_max)
 
     # --- helpers ---------------------------------------------------------------------------
-    def _solve_fmpc(self, x_start, regions: Regions, guess, tvs) -> MPCSolution:
+    def _solve_fmpc(self, x_start, regions: Regions, guess, tvs, s_min_end=None) -> MPCSolution:
         d_ref = self._lane_centre(float(x_start[2]))
-        terminal = self._terminal(x_start, guess[0][-1], tvs)
+        terminal = self._terminal(x_start, guess[0][-1], tvs, self._reach, s_min_end)
         v_ref = min(self.env.config.ego.reference_speed, terminal.max_speed)
         return self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng)
 
@@ -222,7 +227,7 @@ class GridMPCAgent:
     def _terminal_law(self, x, tvs) -> np.ndarray:
         """Keep the lane and brake (at most ``terminal_brake``) to the terminal speed."""
         speed = float(self.model.speed(x))
-        target = min(self._safe_speed(x, tvs), speed)
+        target = min(self._safe_speed(x, tvs, self._reach), speed)
         accel = float(np.clip((target - speed) / self.dt, -self.settings.terminal_brake, 0.0))
         d_lane = self._lane_centre(float(x[2]))
         if isinstance(self.model, BicycleModel):
@@ -231,29 +236,51 @@ class GridMPCAgent:
             return np.array([accel, steer])
         return np.array([accel, -0.2 * (x[2] - d_lane) - 0.8 * x[3]])
 
-    def _terminal(self, x_start, x_terminal, tvs) -> Terminal:
-        """The terminal set: speed of the nearest TV ahead of the EV (now) in the lane the
-        EV ends in; lane-following steering and heading (bicycle)."""
-        max_speed = self._safe_speed(np.array([x_start[0], 0.0, x_terminal[2], 0.0]), tvs)
+    def _terminal(self, x_start, x_terminal, tvs, reach=None, s_min_end=None) -> Terminal:
+        """The terminal set (thesis 3.3): at most the speed of the TVs ahead of the EV that
+        are in, or may cut into, the lane the EV ends in; behind each of those that may cut
+        in; lane-following steering and heading (bicycle)."""
+        probe = np.array([x_start[0], 0.0, x_terminal[2], 0.0])
+        relevant = self._relevant_ahead(probe, tvs, reach)
+        max_speed = self._speed_of(relevant, tvs)
+        max_s = np.inf
+        if s_min_end is not None and relevant.any():
+            ego_length = self.env.config.ego.length
+            gaps = (ego_length + tvs[relevant, _TV["length"]]) / 2 + self.settings.terminal_gap
+            max_s = float(np.min(s_min_end[relevant] - gaps))
         if isinstance(self.model, BicycleModel):
             steering, heading = self.model.steady_steering(float(x_terminal[0]), float(x_terminal[2]))
-            return Terminal(max_speed, steering, heading)
-        return Terminal(max_speed, 0.0, 0.0)
+            return Terminal(max_speed, max_s, steering, heading)
+        return Terminal(max_speed, max_s, 0.0, 0.0)
 
-    def _safe_speed(self, x, tvs) -> float:
-        """v_TV*: speed of the nearest TV ahead of state x in its lane (the speed limit if none)."""
+    def _safe_speed(self, x, tvs, reach: np.ndarray | None = None) -> float:
+        """v_TV*: the speed of the slowest relevant TV ahead of state x (the speed limit if none)."""
+        return self._speed_of(self._relevant_ahead(x, tvs, reach), tvs)
+
+    def _speed_of(self, relevant: np.ndarray, tvs: np.ndarray) -> float:
+        if not relevant.any():
+            return float(self.env.config.ego.speed_bounds[1])
+        return float(max(tvs[relevant, _TV["v_s"]].min(), 0.0))
+
+    def _relevant_ahead(self, x, tvs, reach: np.ndarray | None) -> np.ndarray:
+        """TV slots ahead of state x whose body overlaps x's lane now, or could reach an EV
+        driving at that lane's centre (``reach``: worst-case (d_min, d_max) of each TV's
+        centre over the horizon, eq. 3.14).
+
+        The thesis' terminal set looks only at the EV's lane, which is not invariant against
+        a TV that is already drifting toward it: such a TV may cut in after the horizon.
+        """
         geometry = self.env.geometry
         centre = float(geometry.lane_centre(geometry.lane_index(float(x[2]))))
-        rows = tvs[tvs[:, _TV["presence"]] > 0]
-        if rows.size == 0:
-            return float(self.env.config.ego.speed_bounds[1])
-        # A TV is in the lane when its body overlaps the lane (also in mid lane change).
-        in_lane = np.abs(rows[:, _TV["d"]] - centre) < (geometry.lane_width + rows[:, _TV["width"]]) / 2
-        ahead = in_lane & (rows[:, _TV["s"]] > x[0])
-        if not ahead.any():
-            return float(self.env.config.ego.speed_bounds[1])
-        nearest = np.argmin(np.where(ahead, rows[:, _TV["s"]], np.inf))
-        return float(max(rows[nearest, _TV["v_s"]], 0.0))
+        present = tvs[:, _TV["presence"]] > 0
+        half_tv = tvs[:, _TV["width"]] / 2
+        in_lane = present & (np.abs(tvs[:, _TV["d"]] - centre) < geometry.lane_width / 2 + half_tv)
+        if reach is not None:
+            body = self.env.config.ego.width / 2 + self.settings.cut_in_margin
+            with np.errstate(invalid="ignore"):
+                may_cut_in = (reach[:, 0] - half_tv < centre + body) & (reach[:, 1] + half_tv > centre - body)
+            in_lane |= present & may_cut_in
+        return in_lane & (tvs[:, _TV["s"]] > x[0])
 
     def _lane_centre(self, d: float) -> float:
         return float(self.env.geometry.lane_centre(self.env.geometry.lane_index(d)))
@@ -285,6 +312,26 @@ class GridMPCAgent:
             "smpc_ms": smpc.solve_ms,
             "fmpc_ms": 0.0 if fmpc is None else fmpc.solve_ms,
         }
+
+
+def _s_min_end(grids: PlannerGrids, tvs: np.ndarray, offset: int) -> np.ndarray:
+    """Worst-case smallest s of every TV slot at the FMPC's last step (NaN for absent)."""
+    out = np.full(len(tvs), np.nan)
+    present = np.flatnonzero(tvs[:, _TV["presence"]] > 0)
+    if present.size:
+        n_f = grids.worst.shape[0]
+        out[present] = grids.boxes[:, offset + n_f, 0, 0]
+    return out
+
+
+def _lateral_reach(grids: PlannerGrids, tvs: np.ndarray) -> np.ndarray:
+    """(d_min, d_max) every TV slot can reach over the horizon (NaN for absent slots)."""
+    reach = np.full((len(tvs), 2), np.nan)
+    present = np.flatnonzero(tvs[:, _TV["presence"]] > 0)
+    if present.size:
+        reach[present, 0] = grids.boxes[:, :, 1, 0].min(axis=1)
+        reach[present, 1] = grids.boxes[:, :, 1, 1].max(axis=1)
+    return reach
 
 
 def _plan(model, states: np.ndarray) -> np.ndarray:

@@ -98,6 +98,13 @@ class PlannerSettings:
     """Extra heading error [rad] assumed when padding the bicycle's footprint."""
     terminal_brake: float = 4.0
     """Deceleration of the terminal control law past the failsafe sequence [m/s^2]."""
+    terminal_gap: float = 1.0
+    """Bumper gap the FMPC's terminal state keeps behind a TV that may cut in [m]."""
+    cut_in_margin: float = 0.6
+    """A TV may cut in if its worst-case body comes this close to an EV at its lane centre [m]."""
+    edge_margin: float = 0.05
+    """Distance the EV's body keeps from the road edges [m] (more than the constraint
+    tolerance, so a solution at its bound never touches the edge)."""
 
     def __post_init__(self) -> None:
         check(self.horizon_smpc >= 2, "horizon_smpc", f"must be >= 2, got {self.horizon_smpc}")
@@ -105,6 +112,10 @@ class PlannerSettings:
         check(self.p_threshold is None or self.p_threshold > 0, "p_threshold", "must be > 0")
         check(self.heading_pad >= 0, "heading_pad", f"must be >= 0 rad, got {self.heading_pad}")
         check(self.terminal_brake > 0, "terminal_brake", f"must be > 0 m/s^2, got {self.terminal_brake}")
+        tol = self.solver.constraint_tolerance
+        check(self.edge_margin > tol, "edge_margin", f"must exceed solver.constraint_tolerance ({tol})")
+        check(self.terminal_gap >= 0, "terminal_gap", f"must be >= 0 m, got {self.terminal_gap}")
+        check(self.cut_in_margin >= 0, "cut_in_margin", f"must be >= 0 m, got {self.cut_in_margin}")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None) -> PlannerSettings:

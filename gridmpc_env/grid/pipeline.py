@@ -38,6 +38,10 @@ class PlannerGrids(NamedTuple):
     worst: np.ndarray
     """Worst-case grid (eq. 3.17-3.18) on the FMPC strips, FMPC steps 1..N_FMPC."""
     fmpc_regions: Regions
+    boxes: np.ndarray
+    """Worst-case reachable boxes of the present TVs from now, (n_tv, H + 1, 2, 2) (eq. 3.14)."""
+    tv_rows: np.ndarray
+    """The observation rows of those TVs, (n_tv, n_features)."""
     grid_ms: float
     """Time spent on prediction and grids [ms]."""
     hull_ms: float
@@ -140,7 +144,7 @@ class GridPipeline:
         smpc_regions = Regions(*(x[:n_s] for x in regions))
         fmpc_regions = Regions(*(x[n_s:] for x in regions))
         return PlannerGrids(
-            prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions,
+            prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions, boxes, rows,
             (t1 - t0) * 1e3, (t2 - t1) * 1e3,
         )  # fmt: skip
 

@@ -133,3 +133,17 @@ def test_idm_baseline_changes_lane_and_does_not_crash() -> None:
         assert not info["crashed"] and not info["offroad"]
         d = np.array([t["ego"][1] for t in trace])
         assert d.max() - d.min() > 3.0  # MOBIL changed lane
+
+
+def test_demo_cli_writes_the_figures(tmp_path, capsys) -> None:
+    from agents import demo
+
+    code = demo.main(["--scenario", "thesis_linear_lk", "--agents", "smpc,smpc_fmpc", "--out", str(tmp_path)])
+    assert code == 0
+    for kind in ("frames", "distances", "controls", "velocities"):
+        png = tmp_path / f"thesis_linear_lk_{kind}.png"
+        assert png.read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "thesis_linear_lk_smpc_fmpc.gif").read_bytes()[:3] == b"GIF"
+    out = capsys.readouterr().out
+    assert "smpc_fmpc  crashed=False" in out
+    assert demo.main(["--agents", "mpc", "--out", str(tmp_path)]) == 2

@@ -1,0 +1,81 @@
+"""Run one episode of an agent and record what the figures and metrics need."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents import make_agent
+from gridmpc_env.env import unwrap
+
+
+@dataclass
+class EpisodeLog:
+    """Per-step records of one episode (step k: the state the agent saw and what it did)."""
+
+    scenario: str
+    agent: str
+    seed: int
+    time: list[float] = field(default_factory=list)
+    ego: list[np.ndarray] = field(default_factory=list)
+    """obs['ego'] rows: s, d, v_s, v_d, speed, heading."""
+    tvs: list[np.ndarray] = field(default_factory=list)
+    """True TV states [s, v_s, d, v_d] per step, (n_tv, 4)."""
+    inputs: list[np.ndarray] = field(default_factory=list)
+    """Physical inputs applied."""
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    """The agent's last_step_info per step (large arrays dropped unless keep_grids)."""
+    crashed: bool = False
+    offroad: bool = False
+    ev_size: tuple[float, float] = (5.0, 2.0)
+    tv_sizes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    road: tuple[int, float] = (2, 3.5)
+    input_names: tuple[str, str] = ("a_s", "a_d")
+
+    def array(self, name: str) -> np.ndarray:
+        return np.array(getattr(self, name))
+
+    @property
+    def applied(self) -> list[str]:
+        return [str(s.get("applied", "")) for s in self.steps]
+
+
+_HEAVY = ("bog", "worst_case_grid")
+
+
+def run_episode(
+    scenario: str, agent_name: str, seed: int = 0, agent_config: Any = None, env_config: dict | None = None,
+    keep_grids: bool = False,
+) -> EpisodeLog:  # fmt: skip
+    """Drive ``scenario`` with ``agent_name`` to the end and log every step."""
+    env = gym.make("gridmpc-highway-v0", scenario=scenario, config=env_config or {})
+    base = unwrap(env)
+    agent = make_agent(agent_name, env, agent_config)
+    obs, info = env.reset(seed=seed)
+    if hasattr(agent, "reset"):
+        agent.reset()
+    log = EpisodeLog(
+        scenario, agent_name, seed, ev_size=(base.config.ego.length, base.config.ego.width),
+        tv_sizes=np.array([[tv.LENGTH, tv.WIDTH] for tv in base.tvs]).reshape(-1, 2),
+        road=(base.geometry.lanes, base.geometry.lane_width), input_names=base.actions.names,
+    )  # fmt: skip
+    done = False
+    while not done:
+        action, _ = agent.predict(obs)
+        step = dict(getattr(agent, "last_step_info", {}))
+        if not keep_grids:
+            for key in _HEAVY:
+                step.pop(key, None)
+        log.time.append(info["time"])
+        log.ego.append(obs["ego"].astype(float))
+        log.tvs.append(info["tv_true_states"].copy())
+        log.inputs.append(base.actions.to_physical(action))
+        log.steps.append(step)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    log.crashed, log.offroad = bool(info["crashed"]), bool(info["offroad"])
+    env.close()
+    return log

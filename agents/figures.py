@@ -1,0 +1,163 @@
+"""Thesis-style figures of episodes (chapter 4), SMPC vs SMPC+FMPC side by side:
+frames with fading past boxes (Fig. 4.1 / 4.5 / 4.9), |dx| and |dy| to each TV
+(4.2 / 4.6 / 4.10), control signals (4.3 / 4.7 / 4.11), velocities (4.4 / 4.8 / 4.12),
+and an animated GIF with the planned trajectories."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.patches import Rectangle
+
+from agents.episode import EpisodeLog
+from gridmpc_env.grid.plotting import EV_COLOR, TV_COLORS, draw_region, draw_road
+
+LABELS = {"smpc": "SMPC", "smpc_fmpc": "SMPC + FMPC", "idm": "IDM / MOBIL"}
+LINE_STYLES = {"smpc": "-", "smpc_fmpc": "--", "idm": ":"}
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp" + path.suffix)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)  # atomic
+    return path
+
+
+def _box(ax, s, d, length, width, color, alpha):
+    ax.add_patch(Rectangle((s - length / 2, d - width / 2), length, width, facecolor=color, edgecolor=color,
+                           alpha=alpha, lw=0.8))  # fmt: skip
+
+
+def frames(logs: Sequence[EpisodeLog], path: Path, times: Sequence[float]) -> Path:
+    """Snapshots at ``times`` (rows) per agent (columns), past boxes fading over 3 s."""
+    fig, axes = plt.subplots(len(times), len(logs), figsize=(6.5 * len(logs), 1.5 * len(times)), squeeze=False)
+    for col, log in enumerate(logs):
+        t = log.array("time")
+        ego = log.array("ego")
+        tvs = log.tvs
+        for row, when in enumerate(times):
+            ax = axes[row, col]
+            k = int(np.argmin(np.abs(t - when)))
+            s_now = ego[k, 0]
+            draw_road(ax, (s_now - 30.0, s_now + 70.0), *log.road)
+            for back, alpha in ((15, 0.12), (10, 0.22), (5, 0.4), (0, 1.0)):
+                j = max(k - back, 0)
+                _box(ax, ego[j, 0], ego[j, 1], *log.ev_size, EV_COLOR, alpha)
+                for i, tv in enumerate(tvs[j]):
+                    _box(ax, tv[0], tv[2], log.tv_sizes[i][0], log.tv_sizes[i][1], TV_COLORS[i % 2], alpha)
+            ax.set_title(f"{LABELS.get(log.agent, log.agent)}, t = {t[k]:.1f} s", fontsize=8)
+            ax.set_xlabel("")
+            ax.tick_params(labelsize=7)
+    fig.suptitle(f"{logs[0].scenario}: EV blue, TVs red / orange, fading boxes: past 3 s", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def distances(logs: Sequence[EpisodeLog], path: Path) -> Path:
+    """|dx| and |dy| between the EV's and each TV's centre over time."""
+    n_tv = len(logs[0].tvs[0])
+    fig, axes = plt.subplots(2, max(n_tv, 1), figsize=(6 * max(n_tv, 1), 5), squeeze=False)
+    for log in logs:
+        t, ego = log.array("time"), log.array("ego")
+        tvs = np.array(log.tvs)
+        for i in range(n_tv):
+            style = LINE_STYLES.get(log.agent, "-")
+            axes[0, i].plot(t, np.abs(ego[:, 0] - tvs[:, i, 0]), style, label=LABELS.get(log.agent, log.agent))
+            axes[1, i].plot(t, np.abs(ego[:, 1] - tvs[:, i, 2]), style, label=LABELS.get(log.agent, log.agent))
+    for i in range(n_tv):
+        axes[0, i].set_title(f"to TV {i + 1}", fontsize=9)
+        axes[0, i].set_ylabel("|dx| [m]")
+        axes[1, i].set_ylabel("|dy| [m]")
+        axes[1, i].set_xlabel("t [s]")
+        axes[0, i].legend(fontsize=8)
+        for ax in axes[:, i]:
+            ax.grid(alpha=0.3)
+    fig.suptitle(f"{logs[0].scenario}: longitudinal and lateral distance between the CoGs", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def controls(logs: Sequence[EpisodeLog], path: Path) -> Path:
+    """The two inputs over time; failsafe steps marked."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    names = logs[0].input_names
+    units = {"a_s": "m/s^2", "a_d": "m/s^2", "a": "m/s^2", "delta": "rad"}
+    for log in logs:
+        t, u = log.array("time"), log.array("inputs")
+        style = LINE_STYLES.get(log.agent, "-")
+        for j in range(2):
+            axes[j].step(t, u[:, j], style, where="post", label=LABELS.get(log.agent, log.agent))
+        fallback = [k for k, a in enumerate(log.applied) if a in ("failsafe", "terminal_law")]
+        if fallback:
+            axes[0].plot(t[fallback], u[fallback, 0], "o", ms=4, mfc="none", label=f"{LABELS.get(log.agent)}: failsafe")
+    for j in range(2):
+        axes[j].set_ylabel(f"{names[j]} [{units.get(names[j], '')}]")
+        axes[j].grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("t [s]")
+    fig.suptitle(f"{logs[0].scenario}: EV control signals", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def velocities(logs: Sequence[EpisodeLog], path: Path) -> Path:
+    """Longitudinal and lateral velocity of the EV over time."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    for log in logs:
+        t, ego = log.array("time"), log.array("ego")
+        style = LINE_STYLES.get(log.agent, "-")
+        axes[0].plot(t, ego[:, 2], style, label=LABELS.get(log.agent, log.agent))
+        axes[1].plot(t, ego[:, 3], style, label=LABELS.get(log.agent, log.agent))
+    axes[0].set_ylabel("v_x [m/s]")
+    axes[1].set_ylabel("v_y [m/s]")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{logs[0].scenario}: EV velocities (road frame)", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def animation(log: EpisodeLog, path: Path, every: int = 2) -> Path:
+    """GIF in the road frame: vehicles, the SMPC plan (blue), the failsafe plan (orange)
+    and the current SMPC regions."""
+    t, ego = log.array("time"), log.array("ego")
+    fig, ax = plt.subplots(figsize=(9, 2.4))
+
+    def draw(k: int) -> None:
+        ax.clear()
+        s_now = ego[k, 0]
+        draw_road(ax, (s_now - 25.0, s_now + 90.0), *log.road)
+        step = log.steps[k]
+        regions = step.get("smpc_regions")
+        if regions is not None:
+            for h in range(0, len(regions["valid"]), 3):
+                if regions["valid"][h]:
+                    draw_region(ax, regions["vertices"][h])
+        _box(ax, ego[k, 0], ego[k, 1], *log.ev_size, EV_COLOR, 1.0)
+        for i, tv in enumerate(log.tvs[k]):
+            _box(ax, tv[0], tv[2], log.tv_sizes[i][0], log.tv_sizes[i][1], TV_COLORS[i % 2], 1.0)
+        for key, color in (("smpc_trajectory", "#1f3fbf"), ("fmpc_trajectory", "#ff8c00")):
+            traj = step.get(key)
+            if traj is not None and np.all(np.isfinite(traj)):
+                ax.plot(traj[:, 0], traj[:, 2], ".-", color=color, ms=3, lw=0.8)
+        ax.set_title(f"{log.scenario}, {LABELS.get(log.agent, log.agent)}: t = {t[k]:.1f} s, "
+                     f"applied: {step.get('applied', '')}", fontsize=9)  # fmt: skip
+
+    anim = FuncAnimation(fig, draw, frames=range(0, len(t), every))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.gif")
+    anim.save(tmp, writer=PillowWriter(fps=max(1, int(5 / every))))
+    plt.close(fig)
+    tmp.replace(path)
+    return path
