@@ -145,9 +145,12 @@ class GridMPCAgent:
             guess = self._fmpc_guess(x1, tvs)
             s_end = _s_min_end(grids, tvs, 1)
             fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs, s_end)
-            if not fmpc.feasible and fmpc.reason.startswith("no admissible region"):
-                # Its guess ran into the worst case: try once more around a braking plan.
-                braking = self._terminal_law_rollout(x1, n_f, tvs)
+            terminal = self._terminal(x1, guess[0][-1], tvs, self._reach, s_end)
+            beyond = guess[0][-1, 0] - terminal.max_s  # how far the guess ends past the terminal set
+            if not fmpc.feasible and beyond > self.settings.regions.rear_margin:
+                # The regions follow the guess, which ends too far ahead for the terminal set
+                # (a TV started to cut in): try once more around a plan that brakes into it.
+                braking = self._braking_rollout(x1, n_f, terminal)
                 retry = self._grids(tvs, smpc_guess, braking, fmpc_offset=1)
                 fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end)
                 grids = grids._replace(
@@ -186,6 +189,33 @@ class GridMPCAgent:
             tail_x, tail_u = self._terminal_law_rollout(x[-1], n - len(u), tvs)
             x, u = np.concatenate([x, tail_x[1:]]), np.concatenate([u, tail_u])
         return x, u
+
+    def _braking_rollout(self, x_start, n: int, terminal: Terminal):
+        """Constant deceleration (at most the EV's) that ends 2 m before ``terminal.max_s`` at
+        no more than ``terminal.max_speed``, keeping the lane: a guess for the FMPC."""
+        horizon = n * self.dt
+        s0, v0 = float(x_start[0]), float(self.model.speed(x_start))
+        accel = (terminal.max_speed - v0) / horizon
+        if np.isfinite(terminal.max_s):
+            accel = min(accel, 2.0 * (terminal.max_s - 2.0 - s0 - v0 * horizon) / horizon**2)
+        accel = float(np.clip(accel, self.model.u_min[0], 0.0))
+        x = np.empty((n + 1, 4))
+        u = np.empty((n, 2))
+        x[0] = x_start
+        d_lane = self._lane_centre(float(x_start[2]))
+        for k in range(n):
+            lateral = self._lane_keeping(x[k], d_lane)
+            a_k = accel if self.model.speed(x[k]) + accel * self.dt >= 0 else -float(self.model.speed(x[k])) / self.dt
+            u[k] = np.clip([a_k, lateral], self.model.u_min, self.model.u_max)
+            x[k + 1] = self.model.step(x[k], u[k])
+        return x, u
+
+    def _lane_keeping(self, x, d_lane: float) -> float:
+        """Lateral input that holds the lane (point mass: a_d; bicycle: steering)."""
+        if isinstance(self.model, BicycleModel):
+            delta_ff, phi_ff = self.model.steady_steering(float(x[0]), float(x[2]))
+            return float(delta_ff - 0.004 * (x[2] - d_lane) - 0.15 * (x[3] - phi_ff))
+        return float(-0.2 * (x[2] - d_lane) - 0.8 * x[3])
 
     def _terminal_law_rollout(self, x_start, n: int, tvs):
         """States (n + 1, 4) and inputs (n, 2) of the terminal control law from x_start."""
@@ -229,12 +259,7 @@ class GridMPCAgent:
         speed = float(self.model.speed(x))
         target = min(self._safe_speed(x, tvs, self._reach), speed)
         accel = float(np.clip((target - speed) / self.dt, -self.settings.terminal_brake, 0.0))
-        d_lane = self._lane_centre(float(x[2]))
-        if isinstance(self.model, BicycleModel):
-            delta_ff, phi_ff = self.model.steady_steering(float(x[0]), float(x[2]))
-            steer = delta_ff - 0.004 * (x[2] - d_lane) - 0.15 * (x[3] - phi_ff)
-            return np.array([accel, steer])
-        return np.array([accel, -0.2 * (x[2] - d_lane) - 0.8 * x[3]])
+        return np.array([accel, self._lane_keeping(x, self._lane_centre(float(x[2])))])
 
     def _terminal(self, x_start, x_terminal, tvs, reach=None, s_min_end=None) -> Terminal:
         """The terminal set (thesis 3.3): at most the speed of the TVs ahead of the EV that

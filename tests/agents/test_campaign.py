@@ -20,14 +20,22 @@ def test_combined_planner_is_safe_where_smpc_alone_is_not(seed: int) -> None:
     assert not log.crashed and not log.offroad
 
 
+@pytest.mark.parametrize("seed", (26, 51, 73))
+def test_regression_cut_in_from_the_next_lane(seed: int) -> None:
+    """Seeds where a slower TV in the next lane started its lane change while the EV
+    approached: the thesis' terminal set (TVs in the EV's lane only) let these collide;
+    the cut-in-aware terminal set and the braking retry of the FMPC fixed them."""
+    log = run_episode("random_two_lane", "smpc_fmpc", seed)
+    assert not log.crashed and not log.offroad
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="known: a slower TV in the next lane starts its lane change after the stored failsafe was "
-    "computed; the thesis' terminal set (speed of TVs in the EV's lane) is not invariant against such "
-    "cut-ins (issue 6 follows up with a behind-or-ahead terminal constraint)",
+    reason="known: the EV is already beside a slower TV in the next lane when that TV starts its lane "
+    "change; the terminal set is not invariant against it (see README, collision campaign)",
 )
-def test_regression_seed_73_cut_in_after_the_failsafe() -> None:
-    log = run_episode("random_two_lane", "smpc_fmpc", 73)
+def test_regression_seed_252_cut_in_beside_the_ev() -> None:
+    log = run_episode("random_two_lane", "smpc_fmpc", 252)
     assert not log.crashed
 
 
@@ -51,6 +59,5 @@ def test_campaign_100_episodes(capsys) -> None:
         print(f"\ncollisions: smpc {sum(r['crashed'] for r in alone)} / 100, "
               f"smpc_fmpc {sum(r['crashed'] for r in combined)} / 100; "
               f"episodes with a TV lane change: {sum(r['tv_lane_change'] for r in combined)}")  # fmt: skip
-    # Goal: 0. Known exception: seed 73 (see the xfail regression test above).
-    assert {r["seed"] for r in combined if r["crashed"]} <= {73}
+    assert sum(r["crashed"] or r["offroad"] for r in combined) == 0
     assert any(r["tv_lane_change"] for r in combined)
