@@ -40,7 +40,9 @@ class Terminal(NamedTuple):
     max_speed: float
     """Speed of the nearest TV ahead in the EV's lane, v_TV* [m/s] (inf if none)."""
     max_s: float
-    """The EV must end behind every TV that may cut into its lane: s_N <= max_s [m] (road frame)."""
+    """The EV must end behind the TVs that may cut in and that it stays behind: s_N <= max_s [m]."""
+    min_s: float
+    """... and ahead of those it is passing: s_N >= min_s [m] (road frame)."""
     steering: float
     """Steering that follows the lane (0 on straight roads) [rad] (bicycle)."""
     heading: float
@@ -106,6 +108,8 @@ class GridMPC:
         bounds_x, bounds_u = self._bounds(terminal)
         if terminal is not None:
             bounds_x[1][-1, 0] = terminal.max_s - s0
+            bounds_x[0][-1, 0] = terminal.min_s - s0
+            bounds_x[0][-1, 0] = terminal.min_s - s0
             if isinstance(model, BicycleModel):
                 x_ref[-1, 3] = terminal.heading
         iterations = 0

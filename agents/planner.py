@@ -122,7 +122,7 @@ class GridMPCAgent:
             guess = self._terminal_law_rollout(x0, n_f, tvs)
             initial_grids = self._grids(tvs, smpc_guess, guess, fmpc_offset=0)
             self._reach = _lateral_reach(initial_grids, tvs)
-            initial = self._solve_fmpc(x0, initial_grids.fmpc_regions, guess, tvs, _s_min_end(initial_grids, tvs, 0))
+            initial = self._solve_fmpc(x0, initial_grids.fmpc_regions, guess, tvs, _s_end(initial_grids, tvs, 0))
             info["initial_failsafe"] = initial.feasible
             if initial.feasible:
                 self._store_failsafe(initial)
@@ -143,16 +143,17 @@ class GridMPCAgent:
         elif smpc.feasible:
             x1 = self.model.step(x0, smpc.u[0])
             guess = self._fmpc_guess(x1, tvs)
-            s_end = _s_min_end(grids, tvs, 1)
-            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs, s_end)
-            terminal = self._terminal(x1, guess[0][-1], tvs, self._reach, s_end)
-            beyond = guess[0][-1, 0] - terminal.max_s  # how far the guess ends past the terminal set
+            s_end = _s_end(grids, tvs, 1)
+            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs, s_end, float(x0[0]))
+            terminal = self._terminal(x1, guess[0][-1], tvs, self._reach, s_end, float(x0[0]))
+            # how far the guess ends outside the terminal set's s-range
+            beyond = max(guess[0][-1, 0] - terminal.max_s, terminal.min_s - guess[0][-1, 0])
             if not fmpc.feasible and beyond > self.settings.regions.rear_margin:
                 # The regions follow the guess, which ends too far ahead for the terminal set
                 # (a TV started to cut in): try once more around a plan that brakes into it.
                 braking = self._braking_rollout(x1, n_f, terminal)
                 retry = self._grids(tvs, smpc_guess, braking, fmpc_offset=1)
-                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end)
+                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end, float(x0[0]))
                 grids = grids._replace(
                     fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions
                 )
@@ -171,9 +172,9 @@ class GridMPCAgent:
         return np.clip(u, self.model.u_min, self.model.u_max)
 
     # --- helpers ---------------------------------------------------------------------------
-    def _solve_fmpc(self, x_start, regions: Regions, guess, tvs, s_min_end=None) -> MPCSolution:
+    def _solve_fmpc(self, x_start, regions: Regions, guess, tvs, s_end=None, s_now=None) -> MPCSolution:
         d_ref = self._lane_centre(float(x_start[2]))
-        terminal = self._terminal(x_start, guess[0][-1], tvs, self._reach, s_min_end)
+        terminal = self._terminal(x_start, guess[0][-1], tvs, self._reach, s_end, s_now)
         v_ref = min(self.env.config.ego.reference_speed, terminal.max_speed)
         return self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng)
 
@@ -261,22 +262,54 @@ class GridMPCAgent:
         accel = float(np.clip((target - speed) / self.dt, -self.settings.terminal_brake, 0.0))
         return np.array([accel, self._lane_keeping(x, self._lane_centre(float(x[2])))])
 
-    def _terminal(self, x_start, x_terminal, tvs, reach=None, s_min_end=None) -> Terminal:
-        """The terminal set (thesis 3.3): at most the speed of the TVs ahead of the EV that
-        are in, or may cut into, the lane the EV ends in; behind each of those that may cut
-        in; lane-following steering and heading (bicycle)."""
-        probe = np.array([x_start[0], 0.0, x_terminal[2], 0.0])
+    def _terminal(self, x_start, x_terminal, tvs, reach=None, s_end=None, s_now=None) -> Terminal:
+        """The terminal set (thesis 3.3) plus what makes it hold against cut-ins.
+
+        TVs ahead of the EV that are in, or may cut into, the lane the EV ends in: the EV
+        ends behind each (s_N below its worst-case smallest s, speed at most its speed), or,
+        for a TV the EV's guess already passes (it ends ahead of the TV's nominal position),
+        ahead of it (s_N above its worst-case largest s): the thesis' terminal set only
+        bounds the speed by TVs in the EV's lane, which a TV moving over breaks.
+        Lane-following steering and heading for the bicycle.
+
+        Args:
+            s_end: worst-case (s_min, s_max) of every TV slot at the FMPC's last step.
+            s_now: the EV's s now (the TV rows are now's); default x_start's.
+        """
+        probe = np.array([x_start[0] if s_now is None else s_now, 0.0, x_terminal[2], 0.0])
         relevant = self._relevant_ahead(probe, tvs, reach)
+        max_s, min_s = np.inf, -np.inf
+        if s_end is not None and relevant.any():
+            gaps = (self.env.config.ego.length + tvs[:, _TV["length"]]) / 2 + self.settings.terminal_gap
+            nominal = (s_end[:, 0] + s_end[:, 1]) / 2
+            reach_lo, reach_hi = self._reachable_s(x_start, self.settings.horizon_fmpc)
+            can_pass = reach_hi >= s_end[:, 1] + gaps
+            can_stay_behind = reach_lo <= s_end[:, 0] - gaps
+            # A branch the EV cannot reach is no choice; between two, the guess decides.
+            passing = relevant & can_pass & (~can_stay_behind | (x_terminal[0] > nominal))
+            behind = relevant & ~passing
+            if behind.any():
+                max_s = float(np.min(s_end[behind, 0] - gaps[behind]))
+            if passing.any():
+                min_s = float(np.max(s_end[passing, 1] + gaps[passing]))
+            relevant = behind
         max_speed = self._speed_of(relevant, tvs)
-        max_s = np.inf
-        if s_min_end is not None and relevant.any():
-            ego_length = self.env.config.ego.length
-            gaps = (ego_length + tvs[relevant, _TV["length"]]) / 2 + self.settings.terminal_gap
-            max_s = float(np.min(s_min_end[relevant] - gaps))
         if isinstance(self.model, BicycleModel):
             steering, heading = self.model.steady_steering(float(x_terminal[0]), float(x_terminal[2]))
-            return Terminal(max_speed, max_s, steering, heading)
-        return Terminal(max_speed, max_s, 0.0, 0.0)
+            return Terminal(max_speed, max_s, min_s, steering, heading)
+        return Terminal(max_speed, max_s, min_s, 0.0, 0.0)
+
+    def _reachable_s(self, x, n: int) -> tuple[float, float]:
+        """Smallest and largest s the EV can reach in n steps (full braking / acceleration)."""
+        t = n * self.dt
+        v = float(self.model.speed(x))
+        v_max = float(self.model.x_max[1])
+        a_lo, a_hi = float(self.model.u_min[0]), float(self.model.u_max[0])
+        t_stop = min(t, v / -a_lo)
+        lo = x[0] + v * t_stop + 0.5 * a_lo * t_stop**2
+        t_top = min(t, max(v_max - v, 0.0) / a_hi)
+        hi = x[0] + v * t_top + 0.5 * a_hi * t_top**2 + v_max * (t - t_top) if v < v_max else x[0] + v * t
+        return float(lo), float(hi)
 
     def _safe_speed(self, x, tvs, reach: np.ndarray | None = None) -> float:
         """v_TV*: the speed of the slowest relevant TV ahead of state x (the speed limit if none)."""
@@ -288,8 +321,8 @@ class GridMPCAgent:
         return float(max(tvs[relevant, _TV["v_s"]].min(), 0.0))
 
     def _relevant_ahead(self, x, tvs, reach: np.ndarray | None) -> np.ndarray:
-        """TV slots ahead of state x whose body overlaps x's lane now, or could reach an EV
-        driving at that lane's centre (``reach``: worst-case (d_min, d_max) of each TV's
+        """TV slots ahead of state x (by centre) whose body overlaps x's lane now, or could reach
+        an EV driving at that lane's centre (``reach``: worst-case (d_min, d_max) of each TV's
         centre over the horizon, eq. 3.14).
 
         The thesis' terminal set looks only at the EV's lane, which is not invariant against
@@ -339,13 +372,13 @@ class GridMPCAgent:
         }
 
 
-def _s_min_end(grids: PlannerGrids, tvs: np.ndarray, offset: int) -> np.ndarray:
-    """Worst-case smallest s of every TV slot at the FMPC's last step (NaN for absent)."""
-    out = np.full(len(tvs), np.nan)
+def _s_end(grids: PlannerGrids, tvs: np.ndarray, offset: int) -> np.ndarray:
+    """Worst-case (s_min, s_max) of every TV slot at the FMPC's last step (NaN for absent)."""
+    out = np.full((len(tvs), 2), np.nan)
     present = np.flatnonzero(tvs[:, _TV["presence"]] > 0)
     if present.size:
         n_f = grids.worst.shape[0]
-        out[present] = grids.boxes[:, offset + n_f, 0, 0]
+        out[present] = grids.boxes[:, offset + n_f, 0, :]
     return out
 
 

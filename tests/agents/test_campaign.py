@@ -20,23 +20,14 @@ def test_combined_planner_is_safe_where_smpc_alone_is_not(seed: int) -> None:
     assert not log.crashed and not log.offroad
 
 
-@pytest.mark.parametrize("seed", (26, 51, 73))
+@pytest.mark.parametrize("seed", (26, 51, 73, 139, 252))
 def test_regression_cut_in_from_the_next_lane(seed: int) -> None:
     """Seeds where a slower TV in the next lane started its lane change while the EV
-    approached: the thesis' terminal set (TVs in the EV's lane only) let these collide;
-    the cut-in-aware terminal set and the braking retry of the FMPC fixed them."""
+    approached or was beside it: the thesis' terminal set (TVs ahead in the EV's lane only)
+    let these collide; the cut-in-aware terminal set (TVs ahead or beside that may reach
+    the EV's lane) and the braking retry of the FMPC fixed them."""
     log = run_episode("random_two_lane", "smpc_fmpc", seed)
     assert not log.crashed and not log.offroad
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: the EV is already beside a slower TV in the next lane when that TV starts its lane "
-    "change; the terminal set is not invariant against it (see README, collision campaign)",
-)
-def test_regression_seed_252_cut_in_beside_the_ev() -> None:
-    log = run_episode("random_two_lane", "smpc_fmpc", 252)
-    assert not log.crashed
 
 
 def _campaign_module():
