@@ -183,6 +183,9 @@ class MPCQP:
         up[self.row_input : self.row_region] = bounds_u[1].ravel()
         lo[self.row_region :] = -np.inf
         up[self.row_region :] = region_b.ravel()
+        if np.any(lo > up):  # e.g. a terminal set that is empty: infeasible without a solve
+            nan = np.full(self.n_z, np.nan)
+            return QPResult(nan[: self.n_x].reshape(n, NX), nan[self.n_x :].reshape(n, NU), "empty bounds", False, 0)
         q = -self.p_diag[: self.n_x] * x_ref.ravel()
         self.solver.update(q=np.concatenate([q, np.zeros(self.n_u)]), l=lo, u=up, Ax=v[self._order])
         if guess is not None:

@@ -101,3 +101,15 @@ def test_infeasible_qp_is_reported_not_raised() -> None:
         region_a, region_b,
     )  # fmt: skip
     assert not res.solved and "infeasible" in res.status
+
+
+def test_contradictory_bounds_are_infeasible_without_a_solve() -> None:
+    n = 3
+    qp = MPCQP(n, np.array([0.0, 1, 1, 1]), np.array([1.0, 1]), np.array([0.0, 1, 1, 1]), SolverSettings())
+    lower, upper = np.full((n, 4), -np.inf), np.full((n, 4), np.inf)
+    lower[-1, 0], upper[-1, 0] = 10.0, 5.0  # s_N >= 10 and s_N <= 5
+    res = qp.solve(
+        np.zeros(4), (np.tile(np.eye(4), (n, 1, 1)), np.zeros((n, 4, 2)), np.zeros((n, 4))), np.zeros((n, 4)),
+        (lower, upper), (np.full((n, 2), -1.0), np.full((n, 2), 1.0)), np.zeros((n, 4, 2)), np.ones((n, 4)),
+    )  # fmt: skip
+    assert not res.solved and res.status == "empty bounds"
