@@ -34,6 +34,10 @@ class EpisodeLog:
     tv_sizes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     road: tuple[int, float] = (2, 3.5)
     input_names: tuple[str, str] = ("a_s", "a_d")
+    reference_speed: float = 30.0
+    """The EV's reference speed [m/s]."""
+    dt: float = 0.2
+    """Sampling time [s]."""
 
     def array(self, name: str) -> np.ndarray:
         return np.array(getattr(self, name))
@@ -61,6 +65,7 @@ def run_episode(
         scenario, agent_name, seed, ev_size=(base.config.ego.length, base.config.ego.width),
         tv_sizes=np.array([[tv.LENGTH, tv.WIDTH] for tv in base.tvs]).reshape(-1, 2),
         road=(base.geometry.lanes, base.geometry.lane_width), input_names=base.actions.names,
+        reference_speed=base.config.ego.reference_speed, dt=base.config.dt,
     )  # fmt: skip
     done = False
     while not done:

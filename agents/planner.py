@@ -16,6 +16,7 @@ At the first step an FMPC from x_0 provides the initial failsafe (Assumptions 3 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any, Literal
 
@@ -46,7 +47,7 @@ class GridMPCAgent:
         self.model = make_model(env, settings.edge_margin)
         grid = cfg.observation.grid
         if settings.p_threshold is not None:
-            grid = type(grid)(**{**grid.__dict__, "p_threshold": settings.p_threshold})
+            grid = dataclasses.replace(grid, p_threshold=settings.p_threshold)
         self.pipeline = GridPipeline(
             grid,
             settings.regions,

@@ -16,35 +16,19 @@ from pathlib import Path
 
 import numpy as np
 
+from agents import metrics
 from agents.episode import run_episode
 
 
 def episode_metrics(args: tuple[str, str, int]) -> dict:
+    """Metrics of one (scenario, agent, seed) episode, plus whether a TV changed lane."""
     scenario, agent, seed = args
     log = run_episode(scenario, agent, seed)
-    applied = log.applied
-    ego = log.array("ego")
     tvs = np.array(log.tvs)
-    lateral = np.abs(ego[:, None, 1] - tvs[:, :, 2]) < (log.ev_size[1] + log.tv_sizes[None, :, 1]) / 2
-    gaps = np.abs(ego[:, None, 0] - tvs[:, :, 0]) - (log.ev_size[0] + log.tv_sizes[None, :, 0]) / 2
-    steps = log.steps
-    lc_taken = bool(np.any(np.abs(tvs[-1, :, 2] - tvs[0, :, 2]) > 1.0))
-    return {
-        "agent": agent,
-        "seed": seed,
-        "crashed": log.crashed,
-        "offroad": log.offroad,
-        "steps": len(applied),
-        "tvs": int(tvs.shape[1]),
-        "tv_lane_change": lc_taken,
-        "min_gap": float(gaps[lateral].min()) if lateral.any() else float("nan"),
-        "mean_speed": float(ego[:, 4].mean()),
-        "failsafe_rate": (applied.count("failsafe") + applied.count("terminal_law")) / len(applied),
-        "smpc_feasible_rate": float(np.mean([s["smpc_feasible"] for s in steps])),
-        "fmpc_feasible_rate": float(np.mean([s["fmpc_feasible"] for s in steps if s["fmpc_feasible"] is not None]))
-        if any(s["fmpc_feasible"] is not None for s in steps) else float("nan"),
-        "planner_ms_median": float(np.median([s["total_ms"] for s in steps])),
-    }  # fmt: skip
+    row = {"agent": agent, "seed": seed, **metrics.episode_metrics(log)}
+    row["crashed"], row["offroad"] = log.crashed, log.offroad
+    row["tv_lane_change"] = bool(np.any(np.abs(tvs[-1, :, 2] - tvs[0, :, 2]) > 1.0)) if tvs.size else False
+    return row
 
 
 def main(argv: Sequence[str] | None = None) -> int:

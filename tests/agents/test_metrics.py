@@ -1,0 +1,46 @@
+"""Episode metrics against hand-computed values on a small constructed log."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.episode import EpisodeLog, run_episode
+from agents.metrics import METRICS, episode_metrics
+
+
+def _log() -> EpisodeLog:
+    log = EpisodeLog("test", "smpc_fmpc", 0, tv_sizes=np.array([[5.0, 2.0]]))
+    # EV at 30 m/s in lane 0, TV at 25 m/s 20 m ahead in the same lane: the EV closes at 5 m/s.
+    for k in range(3):
+        t = 0.2 * k
+        log.time.append(t)
+        log.ego.append(np.array([30.0 * t, 1.75, 30.0, 0.0, 30.0, 0.0]))
+        log.tvs.append(np.array([[20.0 + 25.0 * t, 25.0, 1.75, 0.0]]))
+        log.inputs.append(np.array([1.0 * k, 0.1 * k]))
+        log.steps.append({"smpc_feasible": True, "fmpc_feasible": k != 1, "applied": "smpc" if k != 1 else "failsafe",
+                          "total_ms": 2.0 + k})  # fmt: skip
+    return log
+
+
+def test_metrics_on_a_constructed_episode() -> None:
+    m = episode_metrics(_log())
+    assert list(m) == list(METRICS)
+    assert m["distance"] == pytest.approx(12.0) and m["mean_speed"] == 30.0 and m["mean_speed_error"] == 0.0
+    # bumper gap 20 - 5 = 15 at the start, shrinking by 1 m per step to 13 m
+    assert m["min_gap"] == pytest.approx(13.0)
+    assert m["min_ttc"] == pytest.approx(13.0 / 5.0)
+    assert m["tvs_overtaken"] == 0.0
+    assert m["rms_accel"] == pytest.approx(np.sqrt((0 + 1 + 4) / 3))
+    assert m["rms_jerk"] == pytest.approx(5.0)  # steps of 1 m/s^2 every 0.2 s
+    assert m["rms_lateral_rate"] == pytest.approx(0.5)
+    assert m["smpc_feasible_rate"] == 1.0 and m["fmpc_feasible_rate"] == pytest.approx(2 / 3)
+    assert m["failsafe_rate"] == pytest.approx(1 / 3)
+    assert (m["planner_ms_p50"], m["planner_ms_max"]) == (3.0, 4.0)
+
+
+def test_metrics_of_a_real_episode() -> None:
+    log = run_episode("thesis_linear_lk", "smpc_fmpc", 0)
+    m = episode_metrics(log)
+    assert m["collision"] == 0.0 and m["tvs_overtaken"] == 1.0 and m["min_gap"] > 5.0
+    assert 28.0 < m["mean_speed"] < 30.5 and m["planner_ms_p95"] >= m["planner_ms_p50"] > 0
