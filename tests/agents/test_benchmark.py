@@ -1,0 +1,87 @@
+"""The benchmark runner's CLI: outputs, determinism across workers, resume, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from agents import benchmark
+
+ARGS = ["--scenarios", "thesis_linear_lk", "--agents", "smpc_fmpc,idm", "--episodes", "2", "--seed", "3"]
+
+
+def _rows(folder: Path) -> list[dict]:
+    with (folder / "episodes.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_bench_writes_csv_and_summaries(tmp_path: Path, capsys) -> None:
+    assert benchmark.main([*ARGS, "--out", str(tmp_path)]) == 0
+    rows = _rows(tmp_path)
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
+    assert [r["seed"] for r in rows if r["agent"] == "idm"] == ["3", "4"]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["thesis_linear_lk/smpc_fmpc"]["collision"]["mean"] == 0.0
+    assert "| thesis_linear_lk/idm | 2 | 0 |" in (tmp_path / "summary.md").read_text()
+    assert "4 episodes (0 errors)" in capsys.readouterr().out
+
+
+def test_workers_give_identical_results(tmp_path: Path) -> None:
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert benchmark.main([*ARGS, "--out", str(one)]) == 0
+    assert benchmark.main([*ARGS, "--out", str(two), "--workers", "2"]) == 0
+    strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("planner_ms")} for r in rows]  # noqa: E731
+    assert strip(_rows(one)) == strip(_rows(two))  # timings differ, everything else must not
+
+
+def test_resume_keeps_finished_episodes(tmp_path: Path, monkeypatch) -> None:
+    calls = []
+    real = benchmark.run_job
+
+    def counting(job):
+        calls.append(job)
+        return real(job)
+
+    monkeypatch.setattr(benchmark, "run_job", counting)
+    assert benchmark.main(["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "1", "--out",
+                           str(tmp_path)]) == 0  # fmt: skip
+    assert benchmark.main(["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--out",
+                           str(tmp_path), "--resume"]) == 0  # fmt: skip
+    assert [j.episode for j in calls] == [0, 1]  # episode 0 was not run again
+    assert [r["episode"] for r in _rows(tmp_path)] == ["0", "1"]
+
+
+def test_a_crashing_episode_is_recorded_not_dropped(tmp_path: Path, monkeypatch) -> None:
+    real = benchmark.run_episode
+
+    def flaky(scenario, agent, seed, *args, **kwargs):
+        if seed == 4:
+            raise RuntimeError("solver exploded")
+        return real(scenario, agent, seed, *args, **kwargs)
+
+    monkeypatch.setattr(benchmark, "run_episode", flaky)
+    assert benchmark.main(["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--seed", "3",
+                           "--out", str(tmp_path)]) == 0  # fmt: skip
+    rows = _rows(tmp_path)
+    assert [r["status"] for r in rows] == ["ok", "error"] and "solver exploded" in rows[1]["error"]
+    assert json.loads((tmp_path / "summary.json").read_text())["thesis_linear_lk/idm"]["errors"] == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--agents", "mpc"], "unknown agent 'mpc'"),
+        (["--scenarios", "nowhere"], "unknown scenario 'nowhere'"),
+        (["--episodes", "0"], "--episodes must be > 0"),
+        (["--out", "/proc/forbidden"], "cannot write to output folder"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys, argv, message) -> None:
+    base = {"--scenarios": "thesis_linear_lk", "--agents": "idm", "--episodes": "1", "--out": str(tmp_path)}
+    base.update(dict(zip(argv[::2], argv[1::2], strict=True)))
+    code = benchmark.main([x for kv in base.items() for x in kv])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
