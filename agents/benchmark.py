@@ -32,9 +32,36 @@ from agents import AGENT_NAMES
 from agents.episode import run_episode
 from agents.metrics import METRICS, episode_metrics
 from gridmpc_env import available_scenarios, load_scenario
+from gridmpc_env._validation import build
+from gridmpc_env.scenarios import config_dir, read_yaml
 
 KEY = ("scenario", "agent", "episode")
 COLUMNS = (*KEY, "seed", "status", "error", *METRICS)
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A benchmark suite (``configs/benchmarks/<name>.yaml``)."""
+
+    scenarios: tuple[str, ...] = ()
+    """Scenario names or YAML paths."""
+    agents: tuple[str, ...] = ()
+    """Agent names."""
+    episodes: int = 5
+    """Episodes per scenario and agent [-]."""
+    seed: int = 0
+    """Seed of the first episode [-]."""
+
+
+def load_suite(name_or_path: str) -> Suite:
+    """A suite by name (``configs/benchmarks``) or YAML path; unknown keys raise naming the key."""
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml"):
+        path = config_dir("benchmarks") / f"{name_or_path}.yaml"
+    if not path.is_file():
+        names = ", ".join(sorted(p.stem for p in config_dir("benchmarks").glob("*.yaml")))
+        raise UserError(f"unknown suite '{name_or_path}' (available: {names}; or give a YAML path)")
+    return build(Suite, read_yaml(path), path.stem)
 
 
 @dataclass(frozen=True)
@@ -166,10 +193,11 @@ def _drain(pool: ProcessPoolExecutor, results: Iterable[dict[str, Any]]) -> Iter
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description="Run agents through seeded episodes of scenarios.")
-    parser.add_argument("--scenarios", required=True, help="comma-separated scenario names or YAML paths")
-    parser.add_argument("--agents", required=True, help=f"comma-separated, from {', '.join(AGENT_NAMES)}")
-    parser.add_argument("--episodes", type=int, default=5, help="episodes per scenario and agent (default 5)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    parser.add_argument("--suite", help="a suite name in configs/benchmarks or a YAML path")
+    parser.add_argument("--scenarios", help="comma-separated scenario names or YAML paths (overrides the suite)")
+    parser.add_argument("--agents", help=f"comma-separated, from {', '.join(AGENT_NAMES)} (overrides the suite)")
+    parser.add_argument("--episodes", type=int, help="episodes per scenario and agent (suite's, else 5)")
+    parser.add_argument("--seed", type=int, help="seed of the first episode (suite's, else 0)")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     parser.add_argument("--resume", action="store_true", help="keep finished episodes of a previous run")
@@ -177,8 +205,14 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
-    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
-    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    suite = load_suite(args.suite) if args.suite else Suite()
+    split = lambda text: [x.strip() for x in text.split(",") if x.strip()]  # noqa: E731
+    scenarios = split(args.scenarios) if args.scenarios else list(suite.scenarios)
+    agents = split(args.agents) if args.agents else list(suite.agents)
+    args.episodes = suite.episodes if args.episodes is None else args.episodes
+    args.seed = suite.seed if args.seed is None else args.seed
+    if not scenarios or not agents:
+        raise UserError("give at least one scenario and one agent (--suite, or --scenarios and --agents)")
     if args.episodes <= 0:
         raise UserError(f"--episodes must be > 0, got {args.episodes}")
     if args.workers <= 0:
@@ -198,8 +232,6 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
         probe.unlink()
     except OSError as err:
         raise UserError(f"cannot write to output folder '{out}': {err.strerror}") from None
-    if not scenarios or not agents:
-        raise UserError("give at least one scenario and one agent")
     return scenarios, agents, out
 
 

@@ -85,3 +85,21 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys, argv, message)
     code = benchmark.main([x for kv in base.items() for x in kv])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_suite_file_and_overrides(tmp_path: Path) -> None:
+    suite = tmp_path / "mine.yaml"
+    suite.write_text("scenarios: [thesis_linear_lk]\nagents: [idm, smpc]\nepisodes: 1\nseed: 7\n")
+    assert benchmark.main(["--suite", str(suite), "--agents", "idm", "--out", str(tmp_path / "o")]) == 0
+    rows = _rows(tmp_path / "o")
+    assert [(r["agent"], r["seed"]) for r in rows] == [("idm", "7")]
+    assert benchmark.load_suite("planners").agents == ("smpc", "smpc_fmpc", "idm")
+
+
+def test_bad_suites_are_refused(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("scenarios: [thesis_linear_lk]\nagent: [idm]\n")
+    assert benchmark.main(["--suite", str(bad), "--out", str(tmp_path)]) == 2
+    assert "unknown config key 'bad.agent'" in capsys.readouterr().err
+    assert benchmark.main(["--suite", "nosuch", "--out", str(tmp_path)]) == 2
+    assert "unknown suite 'nosuch'" in capsys.readouterr().err
