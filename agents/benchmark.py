@@ -33,7 +33,7 @@ from agents.episode import run_episode
 from agents.metrics import METRICS, episode_metrics
 from gridmpc_env import available_scenarios, load_scenario
 from gridmpc_env._validation import build
-from gridmpc_env.scenarios import config_dir, read_yaml
+from gridmpc_env.scenarios import read_yaml, resolve_config
 
 KEY = ("scenario", "agent", "episode")
 COLUMNS = (*KEY, "seed", "status", "error", *METRICS)
@@ -55,12 +55,7 @@ class Suite:
 
 def load_suite(name_or_path: str) -> Suite:
     """A suite by name (``configs/benchmarks``) or YAML path; unknown keys raise naming the key."""
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml"):
-        path = config_dir("benchmarks") / f"{name_or_path}.yaml"
-    if not path.is_file():
-        names = ", ".join(sorted(p.stem for p in config_dir("benchmarks").glob("*.yaml")))
-        raise UserError(f"unknown suite '{name_or_path}' (available: {names}; or give a YAML path)")
+    path = resolve_config("benchmarks", name_or_path, "suite")
     return build(Suite, read_yaml(path), path.stem)
 
 

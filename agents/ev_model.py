@@ -16,9 +16,6 @@ import numpy as np
 from gridmpc_env.env import GridMPCHighwayEnv
 from gridmpc_env.tv_model import double_integrator
 
-STATE_INDEX = {"s": 0, "d": 2}
-"""Both models keep s and d at the same state indices: region constraints share a layout."""
-
 
 class PointMassModel:
     """x = [s, v_s, d, v_d], u = [a_s, a_d]."""
@@ -71,17 +68,9 @@ class PointMassModel:
         n = x.shape[0]
         return np.full(n, self.length / 2), np.full(n, self.width / 2)
 
-    def cruise(self, x0: np.ndarray, n: int, d_ref: float, v_ref: float) -> tuple[np.ndarray, np.ndarray]:
-        """A first guess: drift to d_ref and v_ref with bounded inputs, (N + 1, 4), (N, 2)."""
-        u = np.zeros((n, 2))
-        x = np.empty((n + 1, 4))
-        x[0] = x0
-        for k in range(n):
-            a_s = np.clip(0.5 * (v_ref - x[k, 1]), self.u_min[0], self.u_max[0])
-            a_d = np.clip(-0.2 * (x[k, 2] - d_ref) - 0.8 * x[k, 3], self.u_min[1], self.u_max[1])
-            u[k] = (a_s, a_d)
-            x[k + 1] = self.step(x[k], u[k])
-        return x, u
+    def lateral_hold(self, x: np.ndarray, d_ref: float) -> float:
+        """Lateral input a_d that steers toward d_ref (a PD on d and v_d)."""
+        return float(-0.2 * (x[2] - d_ref) - 0.8 * x[3])
 
 
 class BicycleModel:
@@ -173,17 +162,23 @@ class BicycleModel:
         delta = float(np.arctan((self.l_r + self.l_f) / self.l_r * np.tan(alpha)))
         return delta, -alpha
 
-    def cruise(self, x0: np.ndarray, n: int, d_ref: float, v_ref: float) -> tuple[np.ndarray, np.ndarray]:
-        u = np.zeros((n, 2))
-        x = np.empty((n + 1, 4))
-        x[0] = x0
-        for k in range(n):
-            delta_ff, phi_ff = self.steady_steering(x[k, 0], x[k, 2])
-            a = np.clip(0.5 * (v_ref - x[k, 1]), self.u_min[0], self.u_max[0])
-            delta = delta_ff - 0.004 * (x[k, 2] - d_ref) - 0.15 * (x[k, 3] - phi_ff)
-            u[k] = (a, np.clip(delta, self.u_min[1], self.u_max[1]))
-            x[k + 1] = self.step(x[k], u[k])
-        return x, u
+    def lateral_hold(self, x: np.ndarray, d_ref: float) -> float:
+        """Steering toward d_ref: the lane-following steering plus feedback on d and phi."""
+        delta_ff, phi_ff = self.steady_steering(float(x[0]), float(x[2]))
+        return float(delta_ff - 0.004 * (x[2] - d_ref) - 0.15 * (x[3] - phi_ff))
+
+
+def cruise(
+    model: PointMassModel | BicycleModel, x0: np.ndarray, n: int, d_ref: float, v_ref: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A first guess: drift to d_ref and v_ref with bounded inputs, (N + 1, 4), (N, 2)."""
+    u = np.zeros((n, 2))
+    x = np.empty((n + 1, 4))
+    x[0] = x0
+    for k in range(n):
+        u[k] = np.clip([0.5 * (v_ref - x[k, 1]), model.lateral_hold(x[k], d_ref)], model.u_min, model.u_max)
+        x[k + 1] = model.step(x[k], u[k])
+    return x, u
 
 
 def make_model(env: GridMPCHighwayEnv, edge_margin: float = 0.0) -> PointMassModel | BicycleModel:

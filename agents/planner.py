@@ -22,7 +22,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from agents.ev_model import BicycleModel, make_model
+from agents.ev_model import BicycleModel, cruise, make_model
 from agents.lane_policy import ReferenceLanePolicy
 from agents.mpc import GridMPC, MPCSolution, Terminal
 from agents.settings import PlannerSettings
@@ -79,7 +79,6 @@ class GridMPCAgent:
         self.previous_smpc: MPCSolution | None = None
         self.failsafe: np.ndarray | None = None
         """Inputs still to apply if the SMPC cannot be certified, (k, 2)."""
-        self.failsafe_states: np.ndarray | None = None
         self.steps = 0
         self._reach: np.ndarray | None = None
         """Worst-case lateral reach (d_min, d_max) of every TV slot over the horizon."""
@@ -206,18 +205,11 @@ class GridMPCAgent:
         x[0] = x_start
         d_lane = self._lane_centre(float(x_start[2]))
         for k in range(n):
-            lateral = self._lane_keeping(x[k], d_lane)
+            lateral = self.model.lateral_hold(x[k], d_lane)
             a_k = accel if self.model.speed(x[k]) + accel * self.dt >= 0 else -float(self.model.speed(x[k])) / self.dt
             u[k] = np.clip([a_k, lateral], self.model.u_min, self.model.u_max)
             x[k + 1] = self.model.step(x[k], u[k])
         return x, u
-
-    def _lane_keeping(self, x, d_lane: float) -> float:
-        """Lateral input that holds the lane (point mass: a_d; bicycle: steering)."""
-        if isinstance(self.model, BicycleModel):
-            delta_ff, phi_ff = self.model.steady_steering(float(x[0]), float(x[2]))
-            return float(delta_ff - 0.004 * (x[2] - d_lane) - 0.15 * (x[3] - phi_ff))
-        return float(-0.2 * (x[2] - d_lane) - 0.8 * x[3])
 
     def _terminal_law_rollout(self, x_start, n: int, tvs):
         """States (n + 1, 4) and inputs (n, 2) of the terminal control law from x_start."""
@@ -234,7 +226,7 @@ class GridMPCAgent:
         if previous is not None and previous.feasible:
             u = np.concatenate([previous.u[1:], previous.u[-1:]])[:n]
             return self.model.rollout(x0, u), u
-        return self.model.cruise(x0, n, d_ref, v_ref)
+        return cruise(self.model, x0, n, d_ref, v_ref)
 
     def _grids(self, tvs, smpc_guess, fmpc_guess, fmpc_offset: int) -> PlannerGrids:
         return self.pipeline.compute(
@@ -246,7 +238,6 @@ class GridMPCAgent:
         the next fallback (an FMPC from x_1 starts at the next step; the initial one, from
         x_0, is only used if this very step falls back)."""
         self.failsafe = fmpc.u.copy()
-        self.failsafe_states = fmpc.x.copy()
 
     def _fallback(self, x0, tvs) -> tuple[str, np.ndarray]:
         """The next stored failsafe input, or the terminal control law past its end."""
@@ -261,7 +252,7 @@ class GridMPCAgent:
         speed = float(self.model.speed(x))
         target = min(self._safe_speed(x, tvs, self._reach), speed)
         accel = float(np.clip((target - speed) / self.dt, -self.settings.terminal_brake, 0.0))
-        return np.array([accel, self._lane_keeping(x, self._lane_centre(float(x[2])))])
+        return np.array([accel, self.model.lateral_hold(x, self._lane_centre(float(x[2])))])
 
     def _terminal(self, x_start, x_terminal, tvs, reach=None, s_end=None, s_now=None) -> Terminal:
         """The terminal set (thesis 3.3) plus what makes it hold against cut-ins.

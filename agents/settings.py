@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from gridmpc_env._validation import ConfigError, as_dict, build, check, deep_merge
+from gridmpc_env._validation import as_dict, build, check, deep_merge
 from gridmpc_env.grid.settings import RegionSettings
-from gridmpc_env.scenarios import config_dir, read_yaml
+from gridmpc_env.scenarios import read_yaml, resolve_config
 
 
 @dataclass(frozen=True)
@@ -130,15 +130,7 @@ AgentKind = Literal["smpc", "smpc_fmpc"]
 
 def load_agent_config(name_or_path: str | Path | None, overrides: Mapping[str, Any] | None = None) -> PlannerSettings:
     """Planner settings from ``configs/agents/<name>.yaml`` or a YAML path (None: defaults)."""
-    data: dict[str, Any] = {}
-    if name_or_path is not None:
-        path = Path(name_or_path)
-        if path.suffix not in (".yaml", ".yml"):
-            path = config_dir("agents") / f"{name_or_path}.yaml"
-        if not path.is_file():
-            names = ", ".join(sorted(p.stem for p in config_dir("agents").glob("*.yaml")))
-            raise ConfigError(f"unknown agent config '{name_or_path}' (available: {names}; or give a YAML path)")
-        data = read_yaml(path)
+    data = {} if name_or_path is None else read_yaml(resolve_config("agents", name_or_path, "agent config"))
     if overrides:
         data = deep_merge(data, overrides)
     return PlannerSettings.from_dict(data)

@@ -15,7 +15,6 @@ from gridmpc_env._validation import as_dict, build, check, check_interval
 from gridmpc_env.grid.settings import GridSettings
 
 EgoModel = Literal["point_mass", "bicycle"]
-Maneuver = Literal["lk", "lc"]
 
 
 def lc_target_lane(lane: int, direction: str, lanes: int) -> int | None:

@@ -32,9 +32,32 @@ def config_dir(kind: str) -> Path:
     return folder
 
 
+def available(kind: str) -> list[str]:
+    """Names of the shipped configs of ``kind`` (scenarios, agents, benchmarks)."""
+    return sorted(p.stem for p in config_dir(kind).glob("*.yaml"))
+
+
 def available_scenarios() -> list[str]:
     """Names of the shipped scenario presets."""
-    return sorted(p.stem for p in config_dir("scenarios").glob("*.yaml"))
+    return available("scenarios")
+
+
+def resolve_config(kind: str, name_or_path: str | Path, what: str) -> Path:
+    """The YAML file of a shipped config name of ``kind``, or a given YAML path.
+
+    Raises a ConfigError that lists the available names (``what`` names the thing, e.g.
+    "scenario") when a name is unknown, or says the file is missing for a path.
+    """
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ConfigError(f"{what} file not found: {path}")
+        return path
+    path = config_dir(kind) / f"{name_or_path}.yaml"
+    if not path.is_file():
+        names = ", ".join(available(kind))
+        raise ConfigError(f"unknown {what} '{name_or_path}' (available: {names}; or give a YAML path)")
+    return path
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
@@ -68,14 +91,7 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
         >>> load_scenario("thesis_linear_lk")["ego"]["model"]
         'point_mass'
     """
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml"):
-        path = config_dir("scenarios") / f"{name_or_path}.yaml"
-        if not path.is_file():
-            names = ", ".join(available_scenarios())
-            raise ConfigError(f"unknown scenario '{name_or_path}' (available: {names}; or give a YAML path)")
-    elif not path.is_file():
-        raise ConfigError(f"scenario file not found: {path}")
+    path = resolve_config("scenarios", name_or_path, "scenario")
     data = read_yaml(path)
     data.setdefault("name", path.stem)
     if overrides:

@@ -62,17 +62,14 @@ class Regions(NamedTuple):
         """Offsets b' such that a x <= b' keeps a footprint of these half-dimensions inside."""
         return self.b - np.abs(self.a) @ np.array([half_length, half_width])
 
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        """Whether each point [s, d] (shape (H, P, 2)) lies in its step's region, (H, P)."""
-        lhs = np.einsum("hkc,hpc->hpk", self.a, points)
-        return np.all(lhs <= self.b[:, None, :] + _EPS, axis=-1) & self.valid[:, None]
-
 
 def half_spaces(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit outward normals and offsets of a counter-clockwise polygon, (..., k, 2), (..., k)."""
+    """Unit outward normals and offsets of counter-clockwise polygons, (..., k, 2), (..., k);
+    a zero-length edge gets a zero normal (and offset)."""
     edge = np.roll(vertices, -1, axis=-2) - vertices
     normal = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
-    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    length = np.linalg.norm(normal, axis=-1, keepdims=True)
+    normal = normal / np.where(length > 0, length, 1.0)
     return normal, np.einsum("...kc,...kc->...k", normal, vertices)
 
 
@@ -315,23 +312,15 @@ def _polygon(s_rear, s_front, d_m1, d_e1, d_e2, d_m2) -> np.ndarray:
 def trapezoid_half_spaces(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Half-spaces of trapezoids with vertical rear and front edges, (..., 4, 2), (..., 4).
 
-    Unlike :func:`half_spaces` this stays defined when the front or rear edge has zero
-    length (a single free cell): those edges' normals are (1, 0) and (-1, 0) by shape.
+    A zero-length front or rear edge (a single free cell) still gets its normal,
+    (1, 0) or (-1, 0), from the trapezoid's shape.
     """
-    a, b = half_spaces_safe(vertices)
+    a, b = half_spaces(vertices)
     a[..., 1, :] = (1.0, 0.0)
     a[..., 3, :] = (-1.0, 0.0)
     b[..., 1] = vertices[..., 1, 0]
     b[..., 3] = -vertices[..., 0, 0]
     return a, b
-
-
-def half_spaces_safe(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    edge = np.roll(vertices, -1, axis=-2) - vertices
-    normal = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
-    length = np.linalg.norm(normal, axis=-1, keepdims=True)
-    normal = normal / np.where(length > 0, length, 1.0)
-    return normal, np.einsum("...kc,...kc->...k", normal, vertices)
 
 
 def boundary_cells(occupied: np.ndarray) -> np.ndarray:
