@@ -15,15 +15,30 @@ import gymnasium as gym
 
 from agents.settings import PlannerSettings, load_agent_config
 
-AGENT_NAMES = ("smpc", "smpc_fmpc", "idm")
-"""The planner alone, the planner guarded by the FMPC, and highway-env's IDM / MOBIL."""
+AGENT_NAMES = ("smpc", "smpc_fmpc", "idm", "ppo", "sac")
+"""The planner alone, the planner guarded by the FMPC, highway-env's IDM / MOBIL, and the
+committed PPO / SAC baselines (``models/<algo>_<ev model>.zip``). Any trained model is
+``sb3:<path.zip>``."""
+SB3_PREFIX = "sb3:"
+
+
+def check_agent_name(name: str) -> None:
+    """ValueError naming ``name`` unless it is an agent name or ``sb3:<path>``."""
+    if name.startswith(SB3_PREFIX):
+        if not name[len(SB3_PREFIX) :]:
+            raise ValueError("agent 'sb3:' needs a model path, e.g. sb3:models/ppo_point_mass.zip")
+        return
+    if name not in AGENT_NAMES:
+        raise ValueError(f"unknown agent '{name}' (available: {', '.join(AGENT_NAMES)}, or sb3:<model.zip>)")
 
 
 def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] | PlannerSettings | None = None):
     """An agent by name for ``env`` (a gridmpc-highway-v0 env, possibly wrapped).
 
     Args:
-        name: ``smpc`` (SMPC only), ``smpc_fmpc`` (SMPC guarded by the FMPC) or ``idm``.
+        name: ``smpc`` (SMPC only), ``smpc_fmpc`` (SMPC guarded by the FMPC), ``idm``,
+            ``ppo`` / ``sac`` (the committed baselines for the env's EV model) or
+            ``sb3:<model.zip>``; a model trained for another env interface is refused.
         env: the env the agent will drive (it reads the road, the EV and TV models).
         config: planner settings: a name in ``configs/agents``, a YAML path, a dict of
             overrides or a :class:`PlannerSettings`; None uses ``configs/agents/<name>.yaml``.
@@ -31,8 +46,12 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     from agents.planner import GridMPCAgent
     from gridmpc_env.env import unwrap
 
-    if name not in AGENT_NAMES:
-        raise ValueError(f"unknown agent '{name}' (available: {', '.join(AGENT_NAMES)})")
+    check_agent_name(name)
+    if name.startswith(SB3_PREFIX) or name in ("ppo", "sac"):
+        from agents.rl import SB3Agent, baseline_path
+
+        path = name[len(SB3_PREFIX) :] if name.startswith(SB3_PREFIX) else baseline_path(name, env)
+        return SB3Agent(path, env)
     if name == "idm":
         from agents.baselines import IDMAgent
 
@@ -46,4 +65,4 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     return GridMPCAgent(unwrap(env), settings, mode=name)  # type: ignore[arg-type]
 
 
-__all__ = ["AGENT_NAMES", "PlannerSettings", "load_agent_config", "make_agent"]
+__all__ = ["AGENT_NAMES", "SB3_PREFIX", "PlannerSettings", "check_agent_name", "load_agent_config", "make_agent"]

@@ -15,11 +15,12 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import logging
 import math
 import os
 import sys
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,15 +29,26 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from agents import AGENT_NAMES
+from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name
 from agents.episode import run_episode
 from agents.metrics import METRICS, episode_metrics
 from gridmpc_env import available_scenarios, load_scenario
-from gridmpc_env._validation import build
+from gridmpc_env._validation import build, check
 from gridmpc_env.scenarios import read_yaml, resolve_config
 
+EXECUTORS = ("local", "ray")
+BINARY_METRICS = ("collision", "offroad")
+"""Per-episode 0/1 outcomes: their interval is Wilson's score interval, not the t interval."""
 KEY = ("scenario", "agent", "episode")
 COLUMNS = (*KEY, "seed", "status", "error", *METRICS)
+
+
+@dataclass(frozen=True)
+class ScenarioEpisodes:
+    """Another episode count for one scenario of a suite (random traffic needs more)."""
+
+    scenario: str = ""
+    episodes: int = 1
 
 
 @dataclass(frozen=True)
@@ -46,11 +58,28 @@ class Suite:
     scenarios: tuple[str, ...] = ()
     """Scenario names or YAML paths."""
     agents: tuple[str, ...] = ()
-    """Agent names."""
+    """Agent names (see ``agents.AGENT_NAMES``) or ``sb3:<model.zip>``."""
     episodes: int = 5
     """Episodes per scenario and agent [-]."""
+    episodes_per_scenario: tuple[ScenarioEpisodes, ...] = ()
+    """Overrides of ``episodes`` for single scenarios (``--episodes`` overrides them all)."""
     seed: int = 0
     """Seed of the first episode [-]."""
+    workers: int = 1
+    """Parallel episodes (``--workers`` overrides) [-]."""
+
+    def __post_init__(self) -> None:
+        check(self.episodes > 0, "episodes", f"must be > 0, got {self.episodes}")
+        check(self.workers > 0, "workers", f"must be > 0, got {self.workers}")
+        for i, entry in enumerate(self.episodes_per_scenario):
+            where = f"episodes_per_scenario[{i}]"
+            check(entry.scenario in self.scenarios, where, f"scenario '{entry.scenario}' is not in scenarios")
+            check(entry.episodes > 0, where, f"episodes must be > 0, got {entry.episodes}")
+
+    def episode_counts(self) -> dict[str, int]:
+        counts = dict.fromkeys(self.scenarios, self.episodes)
+        counts.update({e.scenario: e.episodes for e in self.episodes_per_scenario})
+        return counts
 
 
 def load_suite(name_or_path: str) -> Suite:
@@ -66,21 +95,30 @@ class Job:
     episode: int
     seed: int
     """Episode seed: the same for every agent, so all drive the same traffic."""
+    spec: str = ""
+    """What builds the agent when it differs from the label: ``sb3:`` with an absolute path,
+    so that worker processes and Ray workers find the model whatever their folder."""
 
 
 class UserError(ValueError):
     """Bad input: reported in one line, exit code 2, no traceback."""
 
 
-def plan_jobs(scenarios: Sequence[str], agents: Sequence[str], episodes: int, seed: int) -> list[Job]:
-    return [Job(sc, ag, e, seed + e) for sc in scenarios for ag in agents for e in range(episodes)]
+def plan_jobs(scenarios: Sequence[str], agents: Sequence[str], episodes: int | Mapping[str, int], seed: int,
+              ) -> list[Job]:  # fmt: skip
+    """Every (scenario, agent, episode); episode e has seed ``seed + e`` for every agent."""
+    count = (lambda sc: episodes[sc]) if isinstance(episodes, Mapping) else (lambda sc: episodes)
+    return [
+        Job(sc, ag, e, seed + e, _absolute_model(ag)) for sc in scenarios for ag in agents for e in range(count(sc))
+    ]
 
 
 def run_job(job: Job) -> dict[str, Any]:
     """One episode's row; an exception becomes an ``error`` row."""
     row: dict[str, Any] = {"scenario": job.scenario, "agent": job.agent, "episode": job.episode, "seed": job.seed}
     try:
-        log = run_episode(job.scenario, job.agent, job.seed)
+        log = run_episode(job.scenario, job.spec or job.agent, job.seed)
+        log.agent = job.agent
         row.update(status="ok", error="", **episode_metrics(log))
     except Exception as err:  # a crashed episode is data, not a crash of the run
         row.update(status="error", error=f"{type(err).__name__}: {err}", **{m: math.nan for m in METRICS})
@@ -113,6 +151,13 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
         return [dict(row) for row in csv.DictReader(f)]
 
 
+def wilson_interval(rate: float, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a rate seen in n trials (sensible at 0 / n, unlike the t interval)."""
+    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
     """Per 'scenario/agent': count, errors, and mean / 95 % CI half-width of every metric."""
     groups: dict[str, list[dict[str, Any]]] = {}
@@ -128,10 +173,12 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
             if values.size == 0:
                 entry[metric] = {"mean": math.nan, "ci95": math.nan, "n": 0}
                 continue
+            mean = float(values.mean())
             half = math.nan
             if values.size > 1:
                 half = float(stats.t.ppf(0.975, values.size - 1) * values.std(ddof=1) / math.sqrt(values.size))
-            entry[metric] = {"mean": float(values.mean()), "ci95": half, "n": int(values.size)}
+            low, high = wilson_interval(mean, values.size) if metric in BINARY_METRICS else (mean - half, mean + half)
+            entry[metric] = {"mean": mean, "ci95": half, "low": low, "high": high, "n": int(values.size)}
         summary[name] = entry
     return summary
 
@@ -142,39 +189,62 @@ def summary_markdown(summary: dict[str, dict[str, Any]]) -> str:
     lines = ["| scenario / agent | episodes | errors | " + " | ".join(shown) + " |",
              "|---|---|---|" + "---|" * len(shown)]  # fmt: skip
     for name, entry in summary.items():
-        cells = []
-        for metric in shown:
-            m = entry[metric]
-            cells.append("-" if not math.isfinite(m["mean"]) else
-                         f"{m['mean']:.3g}" + (f" +- {m['ci95']:.2g}" if math.isfinite(m["ci95"]) else ""))  # fmt: skip
+        cells = [_cell(metric, entry[metric]) for metric in shown]
         lines.append(f"| {name} | {entry['episodes']} | {entry['errors']} | " + " | ".join(cells) + " |")
-    return "Mean +- 95 % confidence half-width over episodes (t distribution).\n\n" + "\n".join(lines) + "\n"
+    legend = ("Mean +- 95 % confidence half-width over episodes (t distribution); collision and off-road: "
+              "episodes with the event / episodes, [95 % Wilson interval of the rate].")  # fmt: skip
+    return legend + "\n\n" + "\n".join(lines) + "\n"
+
+
+def _cell(metric: str, m: dict[str, float]) -> str:
+    if not math.isfinite(m["mean"]):
+        return "-"
+    if metric in BINARY_METRICS:
+        return f"{round(m['mean'] * m['n'])}/{m['n']} [{m['low']:.2f}, {m['high']:.2f}]"
+    return f"{m['mean']:.3g}" + (f" +- {m['ci95']:.2g}" if math.isfinite(m["ci95"]) else "")
 
 
 def run(
-    scenarios: Sequence[str], agents: Sequence[str], episodes: int, seed: int, out: Path, workers: int = 1,
-    resume: bool = False, progress: bool = False,
+    scenarios: Sequence[str], agents: Sequence[str], episodes: int | Mapping[str, int], seed: int, out: Path,
+    workers: int = 1,
+    resume: bool = False, progress: bool = False, executor: str = "local", ray_address: str | None = None,
+    plots: bool = True,
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Run (or resume) the benchmark and write its files; returns all rows."""
     csv_path = out / "episodes.csv"
     rows = read_rows(csv_path) if resume else []
     done = {(r["scenario"], r["agent"], int(r["episode"])) for r in rows}
     jobs = [j for j in plan_jobs(scenarios, agents, episodes, seed) if (j.scenario, j.agent, j.episode) not in done]
-    results = _execute(jobs, workers)
-    for k, row in enumerate(results, 1):
+    bar = _progress_bar(len(jobs)) if progress and jobs else None
+    for row in _execute(jobs, workers, executor, ray_address):
         rows.append(row)
         write_atomic(csv_path, rows_to_csv(rows))  # every finished episode is kept
-        if progress:
-            print(f"\r{k}/{len(jobs)} episodes", end="", file=sys.stderr, flush=True)
-    if progress and jobs:
-        print(file=sys.stderr)
+        if bar is not None:
+            bar.set_postfix_str(f"{row['scenario']} / {row['agent']}", refresh=False)
+            bar.update()
+    if bar is not None:
+        bar.close()
     summary = summarize(rows)
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True))
     write_atomic(out / "summary.md", summary_markdown(summary))
+    if plots:
+        from agents.bench_plots import write_plots
+
+        write_plots(summary, out / "plots")
     return rows
 
 
-def _execute(jobs: Sequence[Job], workers: int) -> Iterable[dict[str, Any]]:
+def _progress_bar(total: int) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="episode", file=sys.stderr, dynamic_ncols=True)
+
+
+def _execute(jobs: Sequence[Job], workers: int, executor: str = "local", ray_address: str | None = None,
+             ) -> Iterable[dict[str, Any]]:  # fmt: skip
+    """Rows of ``jobs`` in completion order (the CSV is sorted, so the order does not matter)."""
+    if executor == "ray":
+        return _execute_ray(jobs, workers, ray_address)
     if workers <= 1 or len(jobs) <= 1:
         return (run_job(job) for job in jobs)
     pool = ProcessPoolExecutor(max_workers=workers)
@@ -186,15 +256,39 @@ def _drain(pool: ProcessPoolExecutor, results: Iterable[dict[str, Any]]) -> Iter
         yield from results
 
 
+def _execute_ray(jobs: Sequence[Job], workers: int, address: str | None) -> Iterable[dict[str, Any]]:
+    """One Ray task per episode, on a local Ray of ``workers`` CPUs or the cluster at ``address``."""
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        kwargs: dict[str, Any] = {"address": address} if address else {"num_cpus": workers}
+        ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, **kwargs)
+    try:
+        task = ray.remote(num_cpus=1)(run_job)
+        pending = [task.remote(job) for job in jobs]
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(finished[0])
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description="Run agents through seeded episodes of scenarios.")
     parser.add_argument("--suite", help="a suite name in configs/benchmarks or a YAML path")
     parser.add_argument("--scenarios", help="comma-separated scenario names or YAML paths (overrides the suite)")
-    parser.add_argument("--agents", help=f"comma-separated, from {', '.join(AGENT_NAMES)} (overrides the suite)")
+    parser.add_argument(
+        "--agents", help=f"comma-separated, from {', '.join(AGENT_NAMES)} or sb3:<model.zip> (overrides the suite)"
+    )
     parser.add_argument("--episodes", type=int, help="episodes per scenario and agent (suite's, else 5)")
     parser.add_argument("--seed", type=int, help="seed of the first episode (suite's, else 0)")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    parser.add_argument("--workers", type=int, help="parallel episodes (suite's, else 1)")
+    parser.add_argument("--executor", default="local", help="local (process pool) or ray (Ray tasks)")
+    parser.add_argument("--ray-address", help="address of an existing Ray cluster (with --executor ray)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the comparison plots")
     parser.add_argument("--resume", action="store_true", help="keep finished episodes of a previous run")
     return parser.parse_args(argv)
 
@@ -204,21 +298,32 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     split = lambda text: [x.strip() for x in text.split(",") if x.strip()]  # noqa: E731
     scenarios = split(args.scenarios) if args.scenarios else list(suite.scenarios)
     agents = split(args.agents) if args.agents else list(suite.agents)
-    args.episodes = suite.episodes if args.episodes is None else args.episodes
     args.seed = suite.seed if args.seed is None else args.seed
+    args.workers = suite.workers if args.workers is None else args.workers
     if not scenarios or not agents:
         raise UserError("give at least one scenario and one agent (--suite, or --scenarios and --agents)")
-    if args.episodes <= 0:
+    if args.episodes is not None and args.episodes <= 0:
         raise UserError(f"--episodes must be > 0, got {args.episodes}")
+    counts = suite.episode_counts()
+    args.episodes = args.episodes or {sc: counts.get(sc, suite.episodes) for sc in scenarios}
     if args.workers <= 0:
         raise UserError(f"--workers must be > 0, got {args.workers}")
+    if args.executor not in EXECUTORS:
+        raise UserError(f"unknown --executor '{args.executor}' (available: {', '.join(EXECUTORS)})")
+    if args.executor == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise UserError("--executor ray needs Ray: pip install 'gridmpc[ray]'") from None
+    elif args.ray_address:
+        raise UserError("--ray-address needs --executor ray")
     for agent in agents:
-        if agent not in AGENT_NAMES:
-            raise UserError(f"unknown agent '{agent}' (available: {', '.join(AGENT_NAMES)})")
+        check_agent_name(agent)
     for scenario in scenarios:
         if scenario not in available_scenarios() and not Path(scenario).is_file():
             raise UserError(f"unknown scenario '{scenario}' (available: {', '.join(available_scenarios())})")
         load_scenario(scenario)  # validates a YAML path's content
+    _check_models(scenarios, agents)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -230,6 +335,33 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     return scenarios, agents, out
 
 
+def _absolute_model(agent: str) -> str:
+    if agent.startswith(SB3_PREFIX):
+        return SB3_PREFIX + str(Path(agent[len(SB3_PREFIX) :]).expanduser().resolve())
+    return agent
+
+
+def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
+    """Every RL agent's model exists and was trained for every scenario's env interface."""
+    learned = [a for a in agents if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
+    if not learned:
+        return
+    import gymnasium as gym
+
+    from agents.rl import ModelError, baseline_path, check_model
+
+    for scenario in scenarios:
+        env = gym.make("gridmpc-highway-v0", scenario=scenario)
+        for agent in learned:
+            given = agent[len(SB3_PREFIX) :]
+            path = Path(given).expanduser() if agent.startswith(SB3_PREFIX) else baseline_path(agent, env)
+            try:
+                check_model(path, env)
+            except ModelError as err:
+                raise UserError(f"agent '{agent}' on scenario '{scenario}': {err}") from None
+        env.close()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parse(argv)
     try:
@@ -237,7 +369,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UserError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    rows = run(scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume, sys.stderr.isatty())
+    rows = run(
+        scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume, sys.stderr.isatty(),
+        args.executor, args.ray_address, plots=not args.no_plots,
+    )  # fmt: skip
     errors = sum(r["status"] != "ok" for r in rows)
     print(f"{len(rows)} episodes ({errors} errors) in {out}: episodes.csv, summary.json, summary.md")
     return 0

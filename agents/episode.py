@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -69,8 +70,11 @@ def run_episode(
     )  # fmt: skip
     done = False
     while not done:
+        start = time.perf_counter()
         action, _ = agent.predict(obs)
+        elapsed_ms = (time.perf_counter() - start) * 1e3
         step = dict(getattr(agent, "last_step_info", {}))
+        step.setdefault("total_ms", elapsed_ms)  # agents without own timing (IDM, SB3): the predict call
         if not keep_grids:
             for key in _HEAVY:
                 step.pop(key, None)

@@ -7,7 +7,8 @@ import numpy as np
 from agents.episode import EpisodeLog
 
 METRICS = (
-    "collision", "offroad", "distance", "mean_speed", "mean_speed_error", "tvs_overtaken", "min_gap", "min_ttc",
+    "collision", "offroad", "distance", "mean_speed", "mean_speed_error", "tvs_overtaken", "tv_lane_changes",
+    "min_gap", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
 )  # fmt: skip
@@ -21,6 +22,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
       (negative: the bodies overlap).
     - ``min_ttc``: smallest time to collision with such a TV ahead that the EV closes on [s].
     - ``tvs_overtaken``: TVs that started ahead of the EV's centre and ended behind it.
+    - ``tv_lane_changes``: TVs whose d moved by more than 1 m (they changed, or began to change, lane).
     - ``rms_lateral_rate``: RMS rate of the second input (a_d or steering) [unit / s].
     """
     reference_speed, dt = log.reference_speed, log.dt
@@ -46,8 +48,9 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
         out["min_gap"] = float(gap[lateral].min()) if lateral.any() else float("nan")
         out["min_ttc"] = float(ttc.min()) if np.isfinite(ttc).any() else float("nan")
         out["tvs_overtaken"] = float(np.sum((ds[0] > 0) & (ds[-1] < 0)))
+        out["tv_lane_changes"] = float(np.sum(np.abs(tvs[-1, :, 2] - tvs[0, :, 2]) > 1.0))
     else:
-        out.update(min_gap=float("nan"), min_ttc=float("nan"), tvs_overtaken=0.0)
+        out.update(min_gap=float("nan"), min_ttc=float("nan"), tvs_overtaken=0.0, tv_lane_changes=0.0)
     accel = inputs[:, 0]
     jerk = np.diff(accel) / dt if len(accel) > 1 else np.zeros(1)
     rate = np.diff(inputs[:, 1]) / dt if len(accel) > 1 else np.zeros(1)

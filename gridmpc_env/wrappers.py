@@ -19,13 +19,19 @@ from gridmpc_env.observation import TV_FEATURES
 _TV = {name: i for i, name in enumerate(TV_FEATURES)}
 FEATURE_CLIP = 5.0
 """Normalized features are clipped to +-FEATURE_CLIP [-]."""
+CURVATURE_SCALE = 0.004
+"""Curvature normalization [1/m]: the largest curvature of our scenario families."""
+CURVATURE_PREVIEW = 60.0
+"""The second curvature feature looks this far ahead of the EV [m] (2 s at 30 m/s)."""
+EGO_RL_FEATURES = 6
 
 
 class RLObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray]]):
     """Relative, normalized features; optionally a max-pooled occupancy grid.
 
     Vehicle features: EV [v_s / v_ref - 1, v_d, d offset from road centre / half width,
-    heading / 0.1 rad]; per TV slot [presence, ds / range_front, dv_s / 10, dd / lane_width,
+    heading / 0.1 rad, road curvature at the EV and CURVATURE_PREVIEW ahead / CURVATURE_SCALE]
+    (a steering policy must see the curve coming); per TV slot [presence, ds / range_front, dv_s / 10, dd / lane_width,
     v_d, p_lc] (absent slots are zero).
 
     Args:
@@ -43,9 +49,10 @@ class RLObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray
         self._lane_width = base.geometry.lane_width
         self._range = base.config.observation.grid.range_front
         self._max_tvs = base.config.observation.max_tvs
+        self._curvature = base.geometry.curvature
         self.pool = occupancy_pool
         self.as_dict = as_dict
-        n_vehicle = 4 + 6 * self._max_tvs
+        n_vehicle = EGO_RL_FEATURES + 6 * self._max_tvs
         box = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(n_vehicle,), dtype=np.float32)
         if occupancy_pool is None:
             if as_dict:
@@ -68,7 +75,9 @@ class RLObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray
 
     def vehicle_features(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         s, d, v_s, v_d, _, heading = obs["ego"].astype(float)
+        curvature = [float(self._curvature(s)), float(self._curvature(s + CURVATURE_PREVIEW))]
         ego = [v_s / self._v_ref - 1.0, v_d, (d - self._half_width) / self._half_width, heading / 0.1]
+        ego += [k / CURVATURE_SCALE for k in curvature]
         tvs = obs["tvs"].astype(float)
         present = tvs[:, _TV["presence"]]
         rel = np.stack(

@@ -5,7 +5,10 @@ the EV, for the point-mass and the bicycle EV; step times are grouped by the num
 TVs actually in range and reported as median / p95 / max and as a fraction of dt, with
 how often each MPC was feasible.
 
-Usage: ``python scripts/bench_planner.py [--seeds 4] [--json out.json]``
+Thesis 4.3's compute-time analysis: ``--plot`` draws the box plot of planner time per step
+against the number of TVs in range for both EV models.
+
+Usage: ``python scripts/bench_planner.py [--seeds 4] [--json out.json] [--plot out.png]``
 """
 
 from __future__ import annotations
@@ -32,12 +35,38 @@ def traffic(count: int, model: str) -> dict:
     }  # fmt: skip
 
 
+def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
+    """Planner time per step against TVs in range, one panel per EV model (thesis Fig. 4.13 style)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(samples), figsize=(5.5 * len(samples), 3.8), sharey=True)
+    for ax, (model, times) in zip(np.atleast_1d(axes), samples.items(), strict=True):
+        counts = sorted(times)
+        ax.boxplot([times[n] for n in counts], positions=counts, widths=0.6, showfliers=True,
+                   flierprops={"markersize": 2, "alpha": 0.4})  # fmt: skip
+        ax.set(xlabel="TVs in range", title=f"{model} EV", yscale="log")
+        ax.grid(alpha=0.3, which="both")
+        for n in counts:
+            ax.annotate(f"n={len(times[n])}", (n, min(times[n])), textcoords="offset points", xytext=(0, -12),
+                        ha="center", fontsize=7)  # fmt: skip
+    np.atleast_1d(axes)[0].set_ylabel("planner time per step [ms]")
+    fig.suptitle("Grid + regions + SMPC + FMPC per 200 ms step")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--json")
+    parser.add_argument("--plot", help="PNG of the box plot: planner ms per step against TVs in range")
     args = parser.parse_args(argv)
     table: dict[str, dict] = {}
+    samples: dict[str, dict[int, list[float]]] = {}
     for model in ("point_mass", "bicycle"):
         times: dict[int, list[float]] = defaultdict(list)
         parts: dict[str, list[float]] = defaultdict(list)
@@ -68,6 +97,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("median split [ms]:", {k: round(v, 2) for k, v in split.items()})
         print(f"feasible: SMPC {rates['smpc']:.1%}, FMPC {rates['fmpc']:.1%} of the steps it was solved")
         table[model] = {"by_tvs_in_range": rows, "median_split_ms": split, "feasible": rates}
+        samples[model] = dict(times)
+    if args.plot:
+        box_plot(samples, args.plot)
+        print(f"box plot: {args.plot}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(table, f, indent=2)

@@ -77,6 +77,8 @@ def test_a_crashing_episode_is_recorded_not_dropped(tmp_path: Path, monkeypatch)
         (["--scenarios", "nowhere"], "unknown scenario 'nowhere'"),
         (["--episodes", "0"], "--episodes must be > 0"),
         (["--out", "/proc/forbidden"], "cannot write to output folder"),
+        (["--executor", "dask"], "unknown --executor 'dask'"),
+        (["--agents", "sb3:"], "needs a model path"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys, argv, message) -> None:
@@ -103,3 +105,24 @@ def test_bad_suites_are_refused(tmp_path: Path, capsys) -> None:
     assert "unknown config key 'bad.agent'" in capsys.readouterr().err
     assert benchmark.main(["--suite", "nosuch", "--out", str(tmp_path)]) == 2
     assert "unknown suite 'nosuch'" in capsys.readouterr().err
+
+
+def test_ray_executor_gives_identical_results(tmp_path: Path) -> None:
+    pytest.importorskip("ray", reason="the 'ray' extra is not installed (pip install 'gridmpc[ray]')")
+    local, ray = tmp_path / "local", tmp_path / "ray"
+    assert benchmark.main([*ARGS, "--out", str(local), "--no-plots"]) == 0
+    assert benchmark.main([*ARGS, "--out", str(ray), "--executor", "ray", "--workers", "2", "--no-plots"]) == 0
+    strip = lambda rows: [{k: v for k, v in r.items() if not k.startswith("planner_ms")} for r in rows]  # noqa: E731
+    assert strip(_rows(local)) == strip(_rows(ray))
+
+
+def test_plots_and_wilson_intervals(tmp_path: Path) -> None:
+    assert benchmark.main([*ARGS, "--out", str(tmp_path)]) == 0
+    for name in ("bars.png", "speed_vs_collision.png"):
+        assert (tmp_path / "plots" / name).stat().st_size > 20_000
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    collision = summary["thesis_linear_lk/smpc_fmpc"]["collision"]
+    assert collision["low"] == 0.0 and collision["high"] == pytest.approx(0.6576, abs=1e-3)  # 0 of 2, Wilson
+    assert "0/2 [0.00, 0.66]" in (tmp_path / "summary.md").read_text()
+    low, high = benchmark.wilson_interval(0.5, 100)
+    assert (low, high) == pytest.approx((0.4038, 0.5962), abs=1e-4)  # textbook value

@@ -3,11 +3,11 @@ while the TVs stay within their modelled bounds)."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 
+from agents import benchmark
 from agents.episode import run_episode
 
 HARD_SEEDS = (0, 2, 5, 10)
@@ -30,25 +30,16 @@ def test_regression_cut_in_from_the_next_lane(seed: int) -> None:
     assert not log.crashed and not log.offroad
 
 
-def _campaign_module():
-    path = Path(__file__).resolve().parents[2] / "scripts" / "campaign.py"
-    spec = importlib.util.spec_from_file_location("campaign", path)
-    module = importlib.util.module_from_spec(spec)
-    assert spec.loader is not None
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.slow
-def test_campaign_100_episodes(capsys) -> None:
-    campaign = _campaign_module()
-    rows = [campaign.episode_metrics(("random_two_lane", agent, seed)) for agent in ("smpc", "smpc_fmpc")
-            for seed in range(100)]  # fmt: skip
+def test_campaign_100_episodes(tmp_path: Path, capsys) -> None:
+    assert benchmark.main(["--suite", "campaign", "--episodes", "100", "--out", str(tmp_path), "--no-plots"]) == 0
+    rows = benchmark.read_rows(tmp_path / "episodes.csv")
     combined = [r for r in rows if r["agent"] == "smpc_fmpc"]
     alone = [r for r in rows if r["agent"] == "smpc"]
+    hits = lambda rs: sum(float(r["collision"]) > 0 or float(r["offroad"]) > 0 for r in rs)  # noqa: E731
     with capsys.disabled():
-        print(f"\ncollisions: smpc {sum(r['crashed'] for r in alone)} / 100, "
-              f"smpc_fmpc {sum(r['crashed'] for r in combined)} / 100; "
-              f"episodes with a TV lane change: {sum(r['tv_lane_change'] for r in combined)}")  # fmt: skip
-    assert sum(r["crashed"] or r["offroad"] for r in combined) == 0
-    assert any(r["tv_lane_change"] for r in combined)
+        print(f"\ncollisions or off road: smpc {hits(alone)} / 100, smpc_fmpc {hits(combined)} / 100; episodes "
+              f"with a TV lane change: {sum(float(r['tv_lane_changes']) > 0 for r in combined)}")  # fmt: skip
+    assert {r["status"] for r in rows} == {"ok"} and len(combined) == 100
+    assert hits(combined) == 0
+    assert any(float(r["tv_lane_changes"]) > 0 for r in combined)

@@ -30,7 +30,7 @@ def test_metrics_on_a_constructed_episode() -> None:
     # bumper gap 20 - 5 = 15 at the start, shrinking by 1 m per step to 13 m
     assert m["min_gap"] == pytest.approx(13.0)
     assert m["min_ttc"] == pytest.approx(13.0 / 5.0)
-    assert m["tvs_overtaken"] == 0.0
+    assert m["tvs_overtaken"] == 0.0 and m["tv_lane_changes"] == 0.0
     assert m["rms_accel"] == pytest.approx(np.sqrt((0 + 1 + 4) / 3))
     assert m["rms_jerk"] == pytest.approx(5.0)  # steps of 1 m/s^2 every 0.2 s
     assert m["rms_lateral_rate"] == pytest.approx(0.5)
@@ -43,4 +43,10 @@ def test_metrics_of_a_real_episode() -> None:
     log = run_episode("thesis_linear_lk", "smpc_fmpc", 0)
     m = episode_metrics(log)
     assert m["collision"] == 0.0 and m["tvs_overtaken"] == 1.0 and m["min_gap"] > 5.0
+    assert m["tv_lane_changes"] == 0.0  # the thesis TV keeps its lane
     assert 28.0 < m["mean_speed"] < 30.5 and m["planner_ms_p95"] >= m["planner_ms_p50"] > 0
+
+
+def test_tv_lane_changes_counts_a_lane_change() -> None:
+    log = run_episode("thesis_bicycle_lc", "idm", 0)  # the TV changes to the left lane
+    assert episode_metrics(log)["tv_lane_changes"] == 1.0

@@ -30,17 +30,27 @@ def test_dict_wrapper_passes_sb3_check_env() -> None:
         sb3_check_env(env, warn=True)
     obs, _ = env.reset(seed=0)
     assert obs["occupancy"].shape == (16, 7)  # 301 x 28 cells pooled by 20 x 4
-    assert obs["vehicles"].shape == (4 + 6 * 8,)
+    assert obs["vehicles"].shape == (6 + 6 * 8,)
 
 
 def test_features_are_relative_and_order_one(make_env) -> None:
     env = RLObservation(make_env("thesis_curved_two_tv"))
     obs, _ = env.reset(seed=0)
-    ego, tv0, tv1 = obs[:4], obs[4:10], obs[10:16]
+    ego, tv0, tv1 = obs[:6], obs[6:12], obs[12:18]
     assert ego[0] == pytest.approx(26 / 30 - 1) and ego[2] == pytest.approx(-0.5)
+    assert ego[4:].tolist() == [0.0, 0.0]  # s = 10 m and 70 m: still straight
     assert tv0.tolist() == pytest.approx([1.0, 0.3, 0.1, 0.0, 0.0, 0.2])
     assert tv1.tolist() == pytest.approx([1.0, 0.8, 0.1, 1.0, 0.0, 0.2])
-    assert np.all(obs[16:] == 0)
+    assert np.all(obs[18:] == 0)
+
+
+def test_curvature_features_preview_the_curve(make_env) -> None:
+    env = RLObservation(make_env("thesis_curved_two_tv"))  # K = 0.002 1/m from s = 200 m
+    env.reset(seed=0)
+    base = env.unwrapped
+    base.ego.state[0] = 150.0  # the preview (60 m ahead) is in the curve, the EV not yet
+    features = env.observation(base._observe())
+    assert features[4:6].tolist() == pytest.approx([0.0, 0.5])
 
 
 def test_pooling_keeps_the_maximum() -> None:

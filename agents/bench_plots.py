@@ -1,0 +1,119 @@
+"""Comparison plots of a benchmark summary: bar charts with 95 % CIs, speed vs collision rate."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+BAR_METRICS = (
+    ("collision", "collision rate [-]"),
+    ("mean_speed", "mean speed [m/s]"),
+    ("min_gap", "min bumper gap [m]"),
+    ("rms_jerk", "RMS jerk [m/s^3]"),
+    ("failsafe_rate", "failsafe-applied rate [-]"),
+    ("planner_ms_p50", "policy time per step, median [ms]"),
+)
+
+
+def _split(summary: dict[str, Any]) -> tuple[list[str], list[str]]:
+    scenarios = sorted({k.split("/", 1)[0] for k in summary})
+    agents: list[str] = []
+    for key in summary:
+        agent = key.split("/", 1)[1]
+        if agent not in agents:
+            agents.append(agent)
+    return scenarios, agents
+
+
+def _interval(m: dict[str, float]) -> tuple[float, float, float]:
+    """Mean and the distances down / up to the interval ends (0 where unknown)."""
+    mean = m["mean"]
+    low, high = m.get("low", math.nan), m.get("high", math.nan)
+    down = mean - low if math.isfinite(low) else 0.0
+    up = high - mean if math.isfinite(high) else 0.0
+    return mean, max(down, 0.0), max(up, 0.0)
+
+
+def _save(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    os.close(fd)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def bar_charts(summary: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenarios, agents = _split(summary)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
+    width = 0.8 / max(len(agents), 1)
+    x = np.arange(len(scenarios))
+    for ax, (metric, label) in zip(axes.ravel(), BAR_METRICS, strict=True):
+        for j, agent in enumerate(agents):
+            means: list[float] = []
+            errs: list[list[float]] = [[], []]
+            for scenario in scenarios:
+                m = summary.get(f"{scenario}/{agent}", {}).get(metric)
+                mean, down, up = _interval(m) if m and math.isfinite(m["mean"]) else (math.nan, 0.0, 0.0)
+                means.append(mean)
+                errs[0].append(down)
+                errs[1].append(up)
+            ax.bar(x + (j - (len(agents) - 1) / 2) * width, means, width, yerr=errs, capsize=2, label=agent)
+        ax.set_xticks(x, [s.replace("_", "\n", 1) for s in scenarios], fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Per scenario and agent: mean and 95 % interval (rates: Wilson; others: t)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenarios, agents = _split(summary)
+    markers = "osD^v<>P*X"
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    for i, scenario in enumerate(scenarios):
+        for j, agent in enumerate(agents):
+            entry = summary.get(f"{scenario}/{agent}")
+            if not entry or not math.isfinite(entry["mean_speed"]["mean"]):
+                continue
+            c, cd, cu = _interval(entry["collision"])
+            v, vd, vu = _interval(entry["mean_speed"])
+            ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt=markers[j % len(markers)],
+                        color=colors[i % len(colors)], capsize=2, alpha=0.85)  # fmt: skip
+    for i, scenario in enumerate(scenarios):
+        ax.plot([], [], "s", color=colors[i % len(colors)], label=scenario)
+    for j, agent in enumerate(agents):
+        ax.plot([], [], markers[j % len(markers)], color="grey", label=agent)
+    ax.set(xlabel="collision rate (episodes) [-]", ylabel="mean speed [m/s]", xlim=(-0.05, 1.05),
+           title="Speed against safety (up and left is better)")  # fmt: skip
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def write_plots(summary: dict[str, Any], folder: Path) -> list[Path]:
+    """``bars.png`` and ``speed_vs_collision.png`` in ``folder``; returns their paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / "bars.png", folder / "speed_vs_collision.png"]
+    bar_charts(summary, paths[0])
+    speed_vs_collision(summary, paths[1])
+    return paths

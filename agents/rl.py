@@ -1,0 +1,166 @@
+"""stable-baselines3 policies as agents, and the manifest that ties a model to its env.
+
+A trained model is only meaningful on the observation and action interface it was
+trained on: the same feature layout (RLObservation), the same EV model and input
+bounds, road lanes, reference speed and sampling time. ``interface_digest`` hashes
+exactly those; traffic and road shape are not in it, because evaluating a policy in
+other traffic is the point of a benchmark. ``load_policy`` refuses a model whose
+manifest digest or spaces do not match the env it should drive.
+
+Files of one model: ``NAME.zip`` (SB3's own format) and ``NAME.json`` (the manifest:
+command, seed, budget, versions, digest, spaces, evaluation history).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from importlib import metadata, resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from gridmpc_env.env import unwrap
+from gridmpc_env.wrappers import RLObservation
+
+ALGORITHMS = ("ppo", "sac")
+"""SB3 algorithms the trainer and the runner know."""
+BASELINE_NAMES = ALGORITHMS
+"""Agent names of the committed baselines: ``ppo`` / ``sac`` pick ``models/<algo>_<ev model>.zip``."""
+
+
+class ModelError(ValueError):
+    """A model file that is missing, unreadable, or made for another env interface."""
+
+
+def interface(env: gym.Env) -> dict[str, Any]:
+    """What a policy depends on: observation layout, EV model and bounds, lanes, dt."""
+    base = unwrap(env)
+    cfg = base.config
+    shape = RLObservation(env).observation_space.shape
+    assert shape is not None
+    return {
+        "observation": f"RLObservation(flat, {shape[0]} features, max_tvs="
+        f"{cfg.observation.max_tvs})",
+        "action": f"Box(-1, 1, (2,)) -> {base.actions.names} in [{base.actions.low.tolist()}, "
+        f"{base.actions.high.tolist()}]",
+        "ego_model": cfg.ego.model,
+        "lanes": base.geometry.lanes,
+        "lane_width": base.geometry.lane_width,
+        "reference_speed": cfg.ego.reference_speed,
+        "dt": cfg.dt,
+    }
+
+
+def interface_digest(env: gym.Env) -> str:
+    """Short SHA-256 of :func:`interface` (stable across runs and machines)."""
+    text = json.dumps(interface(env), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def versions() -> dict[str, str]:
+    names = ("gridmpc", "stable-baselines3", "torch", "gymnasium", "highway-env", "numpy")
+    found = {}
+    for name in names:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            found[name] = "not installed"
+    import platform
+
+    found["python"] = platform.python_version()
+    return found
+
+
+def manifest_path(model_path: Path) -> Path:
+    return model_path.with_suffix(".json")
+
+
+def models_dir() -> Path:
+    """Folder of the committed baseline models (``models/``, installed as ``agents.models``)."""
+    try:
+        return Path(str(resources.files("agents.models")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "models"
+
+
+def baseline_path(algo: str, env: gym.Env) -> Path:
+    """The committed baseline of ``algo`` for this env's EV model."""
+    return models_dir() / f"{algo}_{unwrap(env).config.ego.model}.zip"
+
+
+def read_manifest(model_path: Path) -> dict[str, Any]:
+    path = manifest_path(model_path)
+    if not path.is_file():
+        raise ModelError(f"model manifest not found: {path} (train with gridmpc-train, which writes it)")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ModelError(f"model manifest {path} is not valid JSON: {err}") from None
+    for key in ("algo", "interface_digest"):
+        if key not in manifest:
+            raise ModelError(f"model manifest {path} lacks '{key}'")
+    if manifest["algo"] not in ALGORITHMS:
+        raise ModelError(f"model manifest {path}: unknown algo '{manifest['algo']}' (known: {', '.join(ALGORITHMS)})")
+    return manifest
+
+
+def check_model(model_path: str | Path, env: gym.Env) -> dict[str, Any]:
+    """The manifest of ``model_path`` if it was trained for ``env``'s interface, else ModelError."""
+    path = Path(model_path)
+    if not path.is_file():
+        raise ModelError(f"model file not found: {path}")
+    manifest = read_manifest(path)
+    digest = interface_digest(env)
+    if manifest["interface_digest"] != digest:
+        ours = interface(env)
+        theirs = manifest.get("interface", {})
+        diff = [f"{k}: model {theirs.get(k)!r} vs env {v!r}" for k, v in ours.items() if theirs.get(k) != v]
+        scenario = unwrap(env).config.name
+        raise ModelError(
+            f"model {path} was trained for another env interface than scenario '{scenario}' "
+            f"(digest {manifest['interface_digest']} vs {digest}; " + "; ".join(diff or ["unknown fields"]) + ")"
+        )
+    return manifest
+
+
+class SB3Agent:
+    """A trained SB3 policy behind the agent API (``predict(obs)`` on the Dict observation).
+
+    The Dict observation goes through the same :class:`RLObservation` the policy was
+    trained on; the action is the policy's deterministic output.
+    """
+
+    def __init__(self, model_path: str | Path, env: gym.Env) -> None:
+        self.manifest = check_model(model_path, env)
+        self.features = RLObservation(env)
+        algo = self.manifest["algo"]
+        from stable_baselines3 import PPO, SAC
+
+        cls: type[PPO] | type[SAC] = PPO if algo == "ppo" else SAC
+        try:
+            self.model = cls.load(str(model_path), device="cpu")
+        except Exception as err:  # SB3 raises many kinds for a corrupt zip
+            raise ModelError(f"cannot load {algo} model {model_path}: {type(err).__name__}: {err}") from None
+        if self.model.observation_space.shape != self.features.observation_space.shape:
+            raise ModelError(
+                f"model {model_path} expects observations of shape {self.model.observation_space.shape}, "
+                f"the env gives {self.features.observation_space.shape}"
+            )
+        if self.model.action_space.shape != (2,):
+            raise ModelError(f"model {model_path} outputs actions of shape {self.model.action_space.shape}, not (2,)")
+        self.name = f"{algo}:{Path(model_path).name}"
+        self.last_step_info: dict[str, Any] = {}
+
+    def reset(self) -> None:
+        """Nothing to reset: the policies are feed-forward."""
+
+    def predict(
+        self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:  # fmt: skip
+        features = self.features.observation(observation)
+        action, _ = self.model.predict(features, deterministic=deterministic)
+        return np.asarray(action, dtype=float), None

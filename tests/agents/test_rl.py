@@ -1,0 +1,105 @@
+"""gridmpc-train and SB3 agents: the CLI, the manifest, and refusing mismatched models."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents import benchmark, make_agent, train
+from agents.rl import ModelError, check_model, interface_digest
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory) -> Path:
+    """A PPO policy trained for one rollout (the CLI smoke test of gridmpc-train)."""
+    out = tmp_path_factory.mktemp("model") / "ppo_tiny.zip"
+    argv = ["--algo", "ppo", "--scenario", "random_two_lane", "--timesteps", "64", "--seed", "1",
+            "--eval-freq", "64", "--eval-episodes", "1", "--out", str(out)]  # fmt: skip
+    assert train.main(argv) == 0
+    return out
+
+
+def test_train_writes_model_manifest_and_curve(tiny_model: Path) -> None:
+    manifest = json.loads(tiny_model.with_suffix(".json").read_text())
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
+    assert manifest["interface_digest"] == interface_digest(env)
+    assert manifest["algo"] == "ppo" and manifest["seed"] == 1 and manifest["timesteps"] >= 64
+    assert manifest["command"].startswith("gridmpc-train --algo ppo")
+    assert {"stable-baselines3", "torch", "gymnasium", "highway-env"} <= set(manifest["versions"])
+    assert manifest["eval"]["history"] and "collision_rate" in manifest["best"]
+    assert tiny_model.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_interface_digest_ignores_traffic_but_not_the_ev_model() -> None:
+    digest = lambda name: interface_digest(gym.make("gridmpc-highway-v0", scenario=name))  # noqa: E731
+    assert digest("random_two_lane") == digest("thesis_linear_lk")  # same EV, road lanes, dt
+    assert digest("random_curved_bicycle") == digest("thesis_curved_two_tv") == digest("thesis_bicycle_lc")
+    assert digest("random_two_lane") != digest("thesis_bicycle_lc")
+
+
+def test_sb3_agent_drives_and_is_deterministic(tiny_model: Path) -> None:
+    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
+    agent = make_agent(f"sb3:{tiny_model}", env)
+    obs, _ = env.reset(seed=0)
+    first, _ = agent.predict(obs)
+    again, _ = agent.predict(obs)
+    assert first.shape == (2,) and np.array_equal(first, again)
+    obs, *_ = env.step(first)
+
+
+def test_mismatched_and_broken_models_are_refused(tiny_model: Path, tmp_path: Path) -> None:
+    bicycle = gym.make("gridmpc-highway-v0", scenario="thesis_bicycle_lc")
+    with pytest.raises(ModelError, match=r"another env interface .*ego_model: model 'point_mass' vs env 'bicycle'"):
+        check_model(tiny_model, bicycle)
+    with pytest.raises(ModelError, match="model file not found"):
+        check_model(tmp_path / "none.zip", bicycle)
+    orphan = tmp_path / "orphan.zip"
+    orphan.write_bytes(tiny_model.read_bytes())
+    with pytest.raises(ModelError, match="manifest not found"):
+        check_model(orphan, bicycle)
+    broken = tmp_path / "broken.zip"
+    broken.write_bytes(b"not a zip")
+    manifest = json.loads(tiny_model.with_suffix(".json").read_text())
+    broken.with_suffix(".json").write_text(json.dumps(manifest))
+    point_mass = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
+    with pytest.raises(ModelError, match="cannot load ppo model"):
+        make_agent(f"sb3:{broken}", point_mass)
+
+
+def test_bench_runs_an_sb3_model_and_refuses_a_mismatch(tiny_model: Path, tmp_path: Path, capsys) -> None:
+    argv = ["--scenarios", "random_two_lane", "--agents", f"sb3:{tiny_model}", "--episodes", "1"]
+    assert benchmark.main([*argv, "--out", str(tmp_path / "ok")]) == 0
+    with (tmp_path / "ok" / "episodes.csv").open() as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["status"] == "ok" and row["agent"] == f"sb3:{tiny_model}" and float(row["planner_ms_p50"]) > 0
+    capsys.readouterr()
+    argv[1] = "thesis_bicycle_lc"
+    assert benchmark.main([*argv, "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert "on scenario 'thesis_bicycle_lc'" in err and "another env interface" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "bad" / "episodes.csv").exists()
+    assert benchmark.main([*argv[:3], "sb3:nowhere.zip", "--out", str(tmp_path / "bad")]) == 2
+    assert "model file not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--algo", "dqn"], "unknown --algo 'dqn'"),
+        (["--timesteps", "0"], "--timesteps must be > 0"),
+        (["--scenario", "nowhere"], "unknown scenario 'nowhere'"),
+        (["--out", "model.pt"], "--out must end in .zip"),
+        (["--out", "/proc/forbidden/m.zip"], "cannot write to"),
+    ],
+)
+def test_train_bad_input_is_one_line_and_exit_2(capsys, argv, message) -> None:
+    base = {"--algo": "ppo", "--timesteps": "64", "--out": "/tmp/never-written.zip"}
+    base.update(dict(zip(argv[::2], argv[1::2], strict=True)))
+    code = train.main([x for kv in base.items() for x in kv])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
