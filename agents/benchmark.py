@@ -21,7 +21,7 @@ import os
 import sys
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,7 +118,6 @@ def run_job(job: Job) -> dict[str, Any]:
     row: dict[str, Any] = {"scenario": job.scenario, "agent": job.agent, "episode": job.episode, "seed": job.seed}
     try:
         log = run_episode(job.scenario, job.spec or job.agent, job.seed)
-        log.agent = job.agent
         row.update(status="ok", error="", **episode_metrics(log))
     except Exception as err:  # a crashed episode is data, not a crash of the run
         row.update(status="error", error=f"{type(err).__name__}: {err}", **{m: math.nan for m in METRICS})
@@ -213,8 +212,16 @@ def run(
     """Run (or resume) the benchmark and write its files; returns all rows."""
     csv_path = out / "episodes.csv"
     rows = read_rows(csv_path) if resume else []
-    done = {(r["scenario"], r["agent"], int(r["episode"])) for r in rows}
-    jobs = [j for j in plan_jobs(scenarios, agents, episodes, seed) if (j.scenario, j.agent, j.episode) not in done]
+    planned = plan_jobs(scenarios, agents, episodes, seed)
+    done = {(r["scenario"], r["agent"], int(r["episode"])): int(r["seed"]) for r in rows}
+    for job in planned:
+        if done.get((job.scenario, job.agent, job.episode), job.seed) != job.seed:
+            raise UserError(
+                f"--resume: {csv_path} has {job.scenario} / {job.agent} episode {job.episode} with seed "
+                f"{done[(job.scenario, job.agent, job.episode)]}, this run would use {job.seed}; use the same --seed "
+                "or another --out"
+            )
+    jobs = [j for j in planned if (j.scenario, j.agent, j.episode) not in done]
     bar = _progress_bar(len(jobs)) if progress and jobs else None
     for row in _execute(jobs, workers, executor, ray_address):
         rows.append(row)
@@ -247,13 +254,16 @@ def _execute(jobs: Sequence[Job], workers: int, executor: str = "local", ray_add
         return _execute_ray(jobs, workers, ray_address)
     if workers <= 1 or len(jobs) <= 1:
         return (run_job(job) for job in jobs)
+    return _execute_pool(jobs, workers)
+
+
+def _execute_pool(jobs: Sequence[Job], workers: int) -> Iterable[dict[str, Any]]:
     pool = ProcessPoolExecutor(max_workers=workers)
-    return _drain(pool, pool.map(run_job, jobs))
-
-
-def _drain(pool: ProcessPoolExecutor, results: Iterable[dict[str, Any]]) -> Iterable[dict[str, Any]]:
-    with pool:
-        yield from results
+    try:
+        for future in as_completed([pool.submit(run_job, job) for job in jobs]):
+            yield future.result()
+    finally:  # on an interrupt, drop the queued episodes instead of running them all first
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _execute_ray(jobs: Sequence[Job], workers: int, address: str | None) -> Iterable[dict[str, Any]]:
@@ -348,7 +358,7 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
         return
     import gymnasium as gym
 
-    from agents.rl import ModelError, baseline_path, check_model
+    from agents.rl import ModelError, SB3Agent, baseline_path
 
     for scenario in scenarios:
         env = gym.make("gridmpc-highway-v0", scenario=scenario)
@@ -356,7 +366,7 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
             given = agent[len(SB3_PREFIX) :]
             path = Path(given).expanduser() if agent.startswith(SB3_PREFIX) else baseline_path(agent, env)
             try:
-                check_model(path, env)
+                SB3Agent(path, env)  # checks the manifest's digest, then the loaded model's spaces
             except ModelError as err:
                 raise UserError(f"agent '{agent}' on scenario '{scenario}': {err}") from None
         env.close()
@@ -369,10 +379,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UserError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    rows = run(
-        scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume, sys.stderr.isatty(),
-        args.executor, args.ray_address, plots=not args.no_plots,
-    )  # fmt: skip
+    try:
+        rows = run(
+            scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume, sys.stderr.isatty(),
+            args.executor, args.ray_address, plots=not args.no_plots,
+        )  # fmt: skip
+    except UserError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     errors = sum(r["status"] != "ok" for r in rows)
     print(f"{len(rows)} episodes ({errors} errors) in {out}: episodes.csv, summary.json, summary.md")
     return 0

@@ -42,8 +42,7 @@ def interface(env: gym.Env) -> dict[str, Any]:
     shape = RLObservation(env).observation_space.shape
     assert shape is not None
     return {
-        "observation": f"RLObservation(flat, {shape[0]} features, max_tvs="
-        f"{cfg.observation.max_tvs})",
+        "observation": f"RLObservation(flat, {shape[0]} features, max_tvs={cfg.observation.max_tvs})",
         "action": f"Box(-1, 1, (2,)) -> {base.actions.names} in [{base.actions.low.tolist()}, "
         f"{base.actions.high.tolist()}]",
         "ego_model": cfg.ego.model,
@@ -130,14 +129,21 @@ class SB3Agent:
     """A trained SB3 policy behind the agent API (``predict(obs)`` on the Dict observation).
 
     The Dict observation goes through the same :class:`RLObservation` the policy was
-    trained on; the action is the policy's deterministic output.
+    trained on; the action is the policy's deterministic output. ``torch_threads`` sets
+    torch's (process-wide) intra-op thread count; None leaves it alone.
     """
 
-    def __init__(self, model_path: str | Path, env: gym.Env) -> None:
+    def __init__(self, model_path: str | Path, env: gym.Env, torch_threads: int | None = 1) -> None:
         self.manifest = check_model(model_path, env)
         self.features = RLObservation(env)
         algo = self.manifest["algo"]
+        import torch
         from stable_baselines3 import PPO, SAC
+
+        if torch_threads is not None:
+            # One observation per call: intra-op threads only add overhead (7 ms instead of
+            # 0.3 ms per step when the other cores are busy, as in a parallel benchmark).
+            torch.set_num_threads(torch_threads)
 
         cls: type[PPO] | type[SAC] = PPO if algo == "ppo" else SAC
         try:

@@ -75,6 +75,7 @@ def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) ->
     axes[2].set_ylabel("collision rate [-] (95 % Wilson)")
     for ax in axes:
         ax.set_xlabel("occupancy threshold p_th [-]")
+        ax.set_xscale("log")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"p_th sweep on {scenario} ({points[0]['episodes']} seeded episodes per point)")
@@ -99,8 +100,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.scenario, a, p, s) for a in AGENTS for p in thresholds for s in range(args.episodes)]
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(one, jobs, chunksize=4))
+    if args.workers == 1:
+        rows = [one(job) for job in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            rows = list(pool.map(one, jobs, chunksize=4))
     table = aggregate(rows, thresholds)
     write_atomic(out / "pth_sweep.csv", rows_to_csv(rows))
     write_atomic(out / "pth_sweep.json", json.dumps(table, indent=2))

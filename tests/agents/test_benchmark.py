@@ -54,6 +54,15 @@ def test_resume_keeps_finished_episodes(tmp_path: Path, monkeypatch) -> None:
     assert [r["episode"] for r in _rows(tmp_path)] == ["0", "1"]
 
 
+def test_resume_with_another_seed_is_refused(tmp_path: Path, capsys) -> None:
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "1", "--out", str(tmp_path)]
+    assert benchmark.main(argv) == 0
+    before = (tmp_path / "episodes.csv").read_text()
+    assert benchmark.main([*argv, "--resume", "--seed", "5"]) == 2
+    assert "has thesis_linear_lk / idm episode 0 with seed 0, this run would use 5" in capsys.readouterr().err
+    assert (tmp_path / "episodes.csv").read_text() == before  # nothing lost
+
+
 def test_a_crashing_episode_is_recorded_not_dropped(tmp_path: Path, monkeypatch) -> None:
     real = benchmark.run_episode
 
@@ -126,3 +135,21 @@ def test_plots_and_wilson_intervals(tmp_path: Path) -> None:
     assert "0/2 [0.00, 0.66]" in (tmp_path / "summary.md").read_text()
     low, high = benchmark.wilson_interval(0.5, 100)
     assert (low, high) == pytest.approx((0.4038, 0.5962), abs=1e-4)  # textbook value
+
+
+def test_an_interrupted_run_keeps_its_episodes_and_resumes(tmp_path: Path, monkeypatch) -> None:
+    real = benchmark.run_job
+
+    def interrupted(job):
+        if job.episode == 1:
+            raise KeyboardInterrupt
+        return real(job)
+
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--out", str(tmp_path)]
+    monkeypatch.setattr(benchmark, "run_job", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        benchmark.main(argv)
+    assert [r["episode"] for r in _rows(tmp_path)] == ["0"]  # finished before the interrupt: kept
+    monkeypatch.setattr(benchmark, "run_job", real)
+    assert benchmark.main([*argv, "--resume"]) == 0
+    assert [r["episode"] for r in _rows(tmp_path)] == ["0", "1"]

@@ -103,3 +103,18 @@ def test_train_bad_input_is_one_line_and_exit_2(capsys, argv, message) -> None:
     code = train.main([x for kv in base.items() for x in kv])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_committed_baselines_fit_every_default_scenario(tmp_path: Path) -> None:
+    """The models under models/ load for every scenario of the default suite (the main job)."""
+    suite = benchmark.load_suite("default")
+    assert {"ppo", "sac"} <= set(suite.agents)
+    for scenario in suite.scenarios:
+        env = gym.make("gridmpc-highway-v0", scenario=scenario)
+        for algo in ("ppo", "sac"):
+            agent = make_agent(algo, env)
+            assert agent.manifest["timesteps"] > 0 and agent.manifest["train_wall_s"] < 30 * 60
+    argv = ["--suite", "default", "--agents", "ppo,sac", "--episodes", "1", "--out", str(tmp_path), "--no-plots"]
+    assert benchmark.main(argv) == 0
+    rows = benchmark.read_rows(tmp_path / "episodes.csv")
+    assert len(rows) == 2 * len(suite.scenarios) and {r["status"] for r in rows} == {"ok"}
