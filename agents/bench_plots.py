@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from agents.atomic import atomic_path
 
 BAR_METRICS = (
     ("collision", "collision rate [-]"),
@@ -42,11 +42,9 @@ def _interval(m: dict[str, float]) -> tuple[float, float, float]:
 def _save(fig: Any, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def bar_charts(summary: dict[str, Any], path: Path) -> None:
@@ -80,32 +78,34 @@ def bar_charts(summary: dict[str, Any], path: Path) -> None:
 
 
 def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
+    """One panel per scenario: each agent's mean speed against its collision rate, with intervals."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     scenarios, agents = _split(summary)
-    markers = "osD^v<>P*X"
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    fig, ax = plt.subplots(figsize=(7.5, 5))
-    for i, scenario in enumerate(scenarios):
+    cols = min(len(scenarios), 4)
+    rows = -(-len(scenarios) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    for ax, scenario in zip(axes.ravel(), scenarios, strict=False):
         for j, agent in enumerate(agents):
             entry = summary.get(f"{scenario}/{agent}")
             if not entry or not math.isfinite(entry["mean_speed"]["mean"]):
                 continue
             c, cd, cu = _interval(entry["collision"])
             v, vd, vu = _interval(entry["mean_speed"])
-            ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt=markers[j % len(markers)],
-                        color=colors[i % len(colors)], capsize=2, alpha=0.85)  # fmt: skip
-    for i, scenario in enumerate(scenarios):
-        ax.plot([], [], "s", color=colors[i % len(colors)], label=scenario)
-    for j, agent in enumerate(agents):
-        ax.plot([], [], markers[j % len(markers)], color="grey", label=agent)
-    ax.set(xlabel="collision rate (episodes) [-]", ylabel="mean speed [m/s]", xlim=(-0.05, 1.05),
-           title="Speed against safety (up and left is better)")  # fmt: skip
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+            color = colors[j % len(colors)]
+            ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt="o", color=color, capsize=2, label=agent)
+            ax.annotate(agent, (c, v), textcoords="offset points", xytext=(5, 4), fontsize=7, color=color)
+        n = max(summary[k]["episodes"] for k in summary if k.startswith(f"{scenario}/"))
+        ax.set(title=f"{scenario} ({n} episodes)", xlabel="collision rate [-]", ylabel="mean speed [m/s]")
+        ax.set_xlim(-0.03, max(ax.get_xlim()[1], 0.1))
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(scenarios) :]:
+        ax.set_visible(False)
+    fig.suptitle("Speed against safety (up and left is better; bars: 95 % intervals, Wilson for the rate)")
     fig.tight_layout()
     _save(fig, path)
 

@@ -17,9 +17,7 @@ import csv
 import json
 import logging
 import math
-import os
 import sys
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -30,6 +28,7 @@ import numpy as np
 from scipy import stats
 
 from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name
+from agents.atomic import write_text_atomic
 from agents.episode import run_episode
 from agents.metrics import METRICS, episode_metrics
 from gridmpc_env import available_scenarios, load_scenario
@@ -124,12 +123,8 @@ def run_job(job: Job) -> dict[str, Any]:
     return row
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write via a temporary file in the same folder and rename: never half-written."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as f:
-        f.write(text)
-    os.replace(tmp, path)
+write_atomic = write_text_atomic
+"""Write via a temporary file in the same folder and rename: never half-written."""
 
 
 def rows_to_csv(rows: Iterable[dict[str, Any]]) -> str:

@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,6 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.atomic import atomic_path, write_text_atomic
 from agents.rl import ALGORITHMS, interface, interface_digest, manifest_path, versions
 from gridmpc_env import available_scenarios, load_scenario
 from gridmpc_env.wrappers import RLObservation
@@ -84,17 +83,8 @@ def evaluate(model: Any, env: gym.Env, episodes: int) -> dict[str, float]:
 
 
 def save_model_atomic(model: Any, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".zip")
-    os.close(fd)
-    model.save(tmp)
-    os.replace(tmp, path)
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        model.save(tmp)
 
 
 def plot_learning_curve(history: list[dict[str, float]], path: Path, title: str) -> None:
@@ -114,11 +104,9 @@ def plot_learning_curve(history: list[dict[str, float]], path: Path, title: str)
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def train(

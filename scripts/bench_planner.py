@@ -41,6 +41,7 @@ def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, axes = plt.subplots(1, len(samples), figsize=(5.5 * len(samples), 3.8), sharey=True)
     for ax, (model, times) in zip(np.atleast_1d(axes), samples.items(), strict=True):
@@ -48,6 +49,9 @@ def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
         ax.boxplot([times[n] for n in counts], positions=counts, widths=0.6, showfliers=True,
                    flierprops={"markersize": 2, "alpha": 0.4})  # fmt: skip
         ax.set(xlabel="TVs in range", title=f"{model} EV", yscale="log")
+        ax.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_yticks([2, 3, 5, 10, 20, 50])
         ax.grid(alpha=0.3, which="both")
         for n in counts:
             ax.annotate(f"n={len(times[n])}", (n, min(times[n])), textcoords="offset points", xytext=(0, -12),

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.atomic import atomic_path
 from agents.benchmark import rows_to_csv, wilson_interval, write_atomic
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
@@ -80,10 +81,9 @@ def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) ->
         ax.legend(fontsize=8)
     fig.suptitle(f"p_th sweep on {scenario} ({points[0]['episodes']} seeded episodes per point)")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    tmp.replace(path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -153,3 +153,15 @@ def test_an_interrupted_run_keeps_its_episodes_and_resumes(tmp_path: Path, monke
     monkeypatch.setattr(benchmark, "run_job", real)
     assert benchmark.main([*argv, "--resume"]) == 0
     assert [r["episode"] for r in _rows(tmp_path)] == ["0", "1"]
+
+
+def test_atomic_writes_leave_no_temporary_files_and_keep_the_old_file_on_error(tmp_path: Path) -> None:
+    from agents.atomic import atomic_path, write_text_atomic
+
+    target = tmp_path / "result.csv"
+    write_text_atomic(target, "a,b\n1,2\n")
+    assert target.read_text() == "a,b\n1,2\n" and target.stat().st_mode & 0o044  # readable, not mkstemp's 0600
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("crash while writing")
+    assert target.read_text() == "a,b\n1,2\n" and [p.name for p in tmp_path.iterdir()] == ["result.csv"]
