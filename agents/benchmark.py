@@ -33,13 +33,16 @@ from agents.episode import run_episode
 from agents.metrics import METRICS, episode_metrics
 from gridmpc_env import available_scenarios, load_scenario
 from gridmpc_env._validation import build, check
+from gridmpc_env.families import ScenarioFamily, is_family, load_family
 from gridmpc_env.scenarios import read_yaml, resolve_config
 
 EXECUTORS = ("local", "ray")
 BINARY_METRICS = ("collision", "offroad")
 """Per-episode 0/1 outcomes: their interval is Wilson's score interval, not the t interval."""
 KEY = ("scenario", "agent", "episode")
-COLUMNS = (*KEY, "seed", "status", "error", *METRICS)
+VARIANT = ("lanes", "curvature", "ego_model", "tvs")
+"""What an episode drove: for a family (``family:<name>``) its seed's draw."""
+COLUMNS = (*KEY, "seed", "status", "error", *VARIANT, *METRICS)
 
 
 @dataclass(frozen=True)
@@ -116,11 +119,26 @@ def run_job(job: Job) -> dict[str, Any]:
     """One episode's row; an exception becomes an ``error`` row."""
     row: dict[str, Any] = {"scenario": job.scenario, "agent": job.agent, "episode": job.episode, "seed": job.seed}
     try:
-        log = run_episode(job.scenario, job.spec or job.agent, job.seed)
+        scenario, overrides = job.scenario, None
+        if is_family(job.scenario):
+            family = load_family(job.scenario)
+            scenario, overrides = family.base, family.sample(job.seed)
+            row.update(ScenarioFamily.describe(overrides))
+        else:
+            row.update(_variant(load_scenario(job.scenario)))
+        log = run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides)
         row.update(status="ok", error="", **episode_metrics(log))
     except Exception as err:  # a crashed episode is data, not a crash of the run
         row.update(status="error", error=f"{type(err).__name__}: {err}", **{m: math.nan for m in METRICS})
     return row
+
+
+def _variant(config: dict[str, Any]) -> dict[str, Any]:
+    traffic = config.get("traffic")
+    count = f"{traffic['count'][0]}-{traffic['count'][1]}" if traffic else len(config.get("tvs") or ())
+    road = config.get("road", {})
+    return {"lanes": road.get("lanes", ""), "curvature": road.get("curvature", 0.0),
+            "ego_model": config.get("ego", {}).get("model", ""), "tvs": count}  # fmt: skip
 
 
 write_atomic = write_text_atomic
@@ -325,6 +343,9 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     for agent in agents:
         check_agent_name(agent)
     for scenario in scenarios:
+        if is_family(scenario):
+            load_family(scenario)  # raises naming the family or the bad key
+            continue
         if scenario not in available_scenarios() and not Path(scenario).is_file():
             raise UserError(f"unknown scenario '{scenario}' (available: {', '.join(available_scenarios())})")
         load_scenario(scenario)  # validates a YAML path's content
@@ -356,6 +377,11 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
     from agents.rl import ModelError, SB3Agent, baseline_path
 
     for scenario in scenarios:
+        if is_family(scenario):
+            raise UserError(
+                f"agent '{learned[0]}' cannot drive '{scenario}': a family varies the env interface "
+                "(lanes, EV model) between episodes, and a trained policy fits one"
+            )
         env = gym.make("gridmpc-highway-v0", scenario=scenario)
         for agent in learned:
             given = agent[len(SB3_PREFIX) :]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -61,7 +62,9 @@ def run_episode(
     agent = make_agent(agent_name, env, agent_config)
     obs, info = env.reset(seed=seed)
     if hasattr(agent, "reset"):
-        agent.reset()
+        # The planner's own draws (fault injection) are seeded per episode too.
+        takes_seed = "seed" in inspect.signature(agent.reset).parameters
+        agent.reset(seed=seed) if takes_seed else agent.reset()
     log = EpisodeLog(
         scenario, agent_name, seed, ev_size=(base.config.ego.length, base.config.ego.width),
         tv_sizes=np.array([[tv.LENGTH, tv.WIDTH] for tv in base.tvs]).reshape(-1, 2),

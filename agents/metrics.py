@@ -10,6 +10,7 @@ METRICS = (
     "collision", "offroad", "distance", "mean_speed", "mean_speed_error", "tvs_overtaken", "tv_lane_changes",
     "min_gap", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
+    "invariant_violations",
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
 )  # fmt: skip
 """Column names, in order; rates are fractions of the steps, NaN where not applicable."""
@@ -24,6 +25,8 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
     - ``tvs_overtaken``: TVs that started ahead of the EV's centre and ended behind it.
     - ``tv_lane_changes``: TVs whose d moved by more than 1 m (they changed, or began to change, lane).
     - ``rms_lateral_rate``: RMS rate of the second input (a_d or steering) [unit / s].
+    - ``invariant_violations``: SMPC + FMPC steps without a certified failsafe (no FMPC has
+      succeeded yet in the episode); NaN for other agents.
     """
     reference_speed, dt = log.reference_speed, log.dt
     ego = log.array("ego")
@@ -63,12 +66,14 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
     smpc = [s["smpc_feasible"] for s in steps if "smpc_feasible" in s]
     fmpc = [s["fmpc_feasible"] for s in steps if s.get("fmpc_feasible") is not None]
     applied = log.applied
+    invariant = [s["invariant_holds"] for s in steps if s.get("invariant_holds") is not None]
     ms = np.array([s["total_ms"] for s in steps if "total_ms" in s])
     out.update(
         smpc_feasible_rate=float(np.mean(smpc)) if smpc else float("nan"),
         fmpc_feasible_rate=float(np.mean(fmpc)) if fmpc else float("nan"),
         failsafe_rate=float((applied.count("failsafe") + applied.count("terminal_law")) / max(len(applied), 1))
         if smpc else float("nan"),
+        invariant_violations=float(invariant.count(False)) if invariant else float("nan"),
         planner_ms_p50=float(np.median(ms)) if ms.size else float("nan"),
         planner_ms_p95=float(np.percentile(ms, 95)) if ms.size else float("nan"),
         planner_ms_max=float(ms.max()) if ms.size else float("nan"),

@@ -100,7 +100,8 @@ class GridMPC:
         regions = regions._replace(b=regions.b - regions.a[..., 0] * s0)
         if not regions.valid.all():
             return self._fail(f"no admissible region at step {int(np.argmin(regions.valid)) + 1}", start, 0)
-        if self.settings.fail_rate > 0 and rng is not None and rng.random() < self.settings.fail_rate:
+        fault = self.settings.fail_rate > 0 and rng is not None and rng.random() < self.settings.fail_rate
+        if fault and self.settings.fault_kind == "fail":
             return self._fail("injected solver fault", start, 0)
         half_s, half_d = model.footprint_half(x_bar[1:], self.heading_pad)
         region_b = regions.b - np.abs(regions.a[..., 0]) * half_s[:, None] - np.abs(regions.a[..., 1]) * half_d[:, None]
@@ -127,6 +128,8 @@ class GridMPC:
             u_bar, x_bar = u, model.rollout(x0, u, s0)
             if step < 1e-4:
                 break
+        if fault:  # an injected timeout: the solve ran, its result missed the deadline
+            return self._fail("injected solver timeout", start, iterations)
         x = model.rollout(x0, u, s0)
         violation = self._violation(x, u, regions, bounds_x, bounds_u)
         if violation:

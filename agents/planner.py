@@ -59,8 +59,13 @@ class GridMPCAgent:
             (settings.horizon_smpc, settings.horizon_fmpc),
             np.array(cfg.tv_model.observation_noise_bound),
         )
-        self.smpc = GridMPC(self.model, settings.horizon_smpc, settings.smpc, settings.solver, settings.heading_pad)
-        self.fmpc = GridMPC(self.model, settings.horizon_fmpc, settings.fmpc, settings.solver, settings.heading_pad)
+        solver = {  # fault injection hits only the targeted MPC
+            name: settings.solver if settings.solver.fault_target in ("both", name)
+            else dataclasses.replace(settings.solver, fail_rate=0.0)
+            for name in ("smpc", "fmpc")
+        }  # fmt: skip
+        self.smpc = GridMPC(self.model, settings.horizon_smpc, settings.smpc, solver["smpc"], settings.heading_pad)
+        self.fmpc = GridMPC(self.model, settings.horizon_fmpc, settings.fmpc, solver["fmpc"], settings.heading_pad)
         start_lane = env.geometry.lane_index(cfg.ego.d)
         initial = start_lane if cfg.ego.reference_lane is None else cfg.ego.reference_lane
         self.lane_policy = ReferenceLanePolicy(
@@ -79,6 +84,9 @@ class GridMPCAgent:
         self.previous_smpc: MPCSolution | None = None
         self.failsafe: np.ndarray | None = None
         """Inputs still to apply if the SMPC cannot be certified, (k, 2)."""
+        self.certified = False
+        """Whether an FMPC has succeeded in this episode: from then on a failsafe exists at
+        every step (a stored sequence, then the terminal law in its safe set; 3.6.1)."""
         self.steps = 0
         self._reach: np.ndarray | None = None
         """Worst-case lateral reach (d_min, d_max) of every TV slot over the horizon."""
@@ -238,6 +246,7 @@ class GridMPCAgent:
         the next fallback (an FMPC from x_1 starts at the next step; the initial one, from
         x_0, is only used if this very step falls back)."""
         self.failsafe = fmpc.u.copy()
+        self.certified = True
 
     def _fallback(self, x0, tvs) -> tuple[str, np.ndarray]:
         """The next stored failsafe input, or the terminal control law past its end."""
@@ -353,6 +362,10 @@ class GridMPCAgent:
             "fmpc_reason": "" if fmpc is None else fmpc.reason,
             "applied": applied,
             "failsafe_available": self.failsafe is not None and len(self.failsafe) > 0,
+            # The recursive-feasibility invariant (Theorem 1): the input applied belongs to a
+            # certified plan (the SMPC with a fresh failsafe, a stored failsafe input, or the
+            # terminal law once a failsafe has ended in its safe set). SMPC alone: None.
+            "invariant_holds": None if self.mode != "smpc_fmpc" else self.certified,
             "smpc_trajectory": smpc.x,
             "fmpc_trajectory": None if fmpc is None else fmpc.x,
             "smpc_regions": _regions_info(grids.smpc_regions),

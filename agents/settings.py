@@ -53,7 +53,12 @@ class SolverSettings:
     sqp_iterations: int = 3
     """SQP iterations of the nonlinear (bicycle) problems [-]."""
     fail_rate: float = 0.0
-    """Fault injection: fraction of solves reported as failed [-] (robustness studies)."""
+    """Fault injection: fraction of solves that fail [-] (robustness studies)."""
+    fault_kind: Literal["fail", "timeout"] = "fail"
+    """``fail``: the solve reports failure at once; ``timeout``: it runs, and its result is
+    discarded as if it came after the deadline."""
+    fault_target: Literal["both", "smpc", "fmpc"] = "both"
+    """Which MPC the faults hit."""
 
     def __post_init__(self) -> None:
         check(self.eps_abs > 0 and self.eps_rel > 0, "eps_abs", "tolerances must be > 0")

@@ -33,3 +33,24 @@ def test_planner_time_box_plot(tmp_path: Path) -> None:
     assert bench.main(["--seeds", "1", "--plot", str(out), "--json", str(tmp_path / "t.json")]) == 0
     table = json.loads((tmp_path / "t.json").read_text())
     assert set(table) == {"point_mass", "bicycle"} and out.stat().st_size > 20_000
+
+
+def test_fault_injection_writes_table_and_plot(tmp_path: Path) -> None:
+    faults = _script("fault_injection")
+    argv = ["--episodes", "1", "--rates", "0,0.5", "--workers", "1", "--scenario", "thesis_linear_lk",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert faults.main(argv) == 0
+    table = json.loads((tmp_path / "faults.json").read_text())
+    assert set(table) == {"both/fail", "smpc/fail", "fmpc/fail", "both/timeout"}
+    assert table["both/fail"][0]["steps_with_injected_fault"] == 0 < table["both/fail"][1]["steps_with_injected_fault"]
+    assert (tmp_path / "faults.png").stat().st_size > 20_000
+
+
+def test_soak_records_memory_and_step_times(tmp_path: Path) -> None:
+    soak = _script("soak")
+    argv = ["--steps", "220", "--sample", "50", "--scenario", "thesis_linear_lk", "--out", str(tmp_path)]
+    assert soak.main(argv) == 0
+    result = json.loads((tmp_path / "soak.json").read_text())
+    assert result["episodes"] == 2 and len(result["step_ms"]) == 220  # thesis_linear_lk: 150 steps, then a reset
+    assert [a for a, _ in result["rss_samples"]] == [0, 50, 100, 150, 200] and result["rss_end_mb"] > 50
+    assert (tmp_path / "soak.png").stat().st_size > 20_000

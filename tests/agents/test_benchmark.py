@@ -165,3 +165,17 @@ def test_atomic_writes_leave_no_temporary_files_and_keep_the_old_file_on_error(t
         tmp.write_text("half")
         raise RuntimeError("crash while writing")
     assert target.read_text() == "a,b\n1,2\n" and [p.name for p in tmp_path.iterdir()] == ["result.csv"]
+
+
+def test_family_scenarios_vary_per_seed_and_are_recorded(tmp_path: Path, capsys) -> None:
+    argv = ["--scenarios", "family:safety", "--agents", "smpc_fmpc", "--episodes", "2", "--seed", "1"]
+    assert benchmark.main([*argv, "--out", str(tmp_path), "--no-plots"]) == 0
+    rows = _rows(tmp_path)
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert (rows[0]["lanes"], rows[0]["ego_model"]) == ("2", "bicycle") and float(rows[0]["curvature"]) < 0
+    assert (rows[1]["lanes"], rows[1]["ego_model"]) == ("4", "bicycle")
+    assert rows[0]["invariant_violations"] == "0.0"
+    assert benchmark.main(["--scenarios", "family:nosuch", "--agents", "idm", "--out", str(tmp_path)]) == 2
+    assert "unknown family 'nosuch'" in capsys.readouterr().err
+    assert benchmark.main(["--scenarios", "family:safety", "--agents", "ppo", "--out", str(tmp_path)]) == 2
+    assert "a family varies the env interface" in capsys.readouterr().err

@@ -19,7 +19,7 @@ def _log() -> EpisodeLog:
         log.tvs.append(np.array([[20.0 + 25.0 * t, 25.0, 1.75, 0.0]]))
         log.inputs.append(np.array([1.0 * k, 0.1 * k]))
         log.steps.append({"smpc_feasible": True, "fmpc_feasible": k != 1, "applied": "smpc" if k != 1 else "failsafe",
-                          "total_ms": 2.0 + k})  # fmt: skip
+                          "total_ms": 2.0 + k, "invariant_holds": k != 2})  # fmt: skip
     return log
 
 
@@ -36,6 +36,7 @@ def test_metrics_on_a_constructed_episode() -> None:
     assert m["rms_lateral_rate"] == pytest.approx(0.5)
     assert m["smpc_feasible_rate"] == 1.0 and m["fmpc_feasible_rate"] == pytest.approx(2 / 3)
     assert m["failsafe_rate"] == pytest.approx(1 / 3)
+    assert m["invariant_violations"] == 1.0
     assert (m["planner_ms_p50"], m["planner_ms_max"]) == (3.0, 4.0)
 
 
@@ -44,6 +45,7 @@ def test_metrics_of_a_real_episode() -> None:
     m = episode_metrics(log)
     assert m["collision"] == 0.0 and m["tvs_overtaken"] == 1.0 and m["min_gap"] > 5.0
     assert m["tv_lane_changes"] == 0.0  # the thesis TV keeps its lane
+    assert m["invariant_violations"] == 0.0  # a failsafe existed at every step
     assert 28.0 < m["mean_speed"] < 30.5 and m["planner_ms_p95"] >= m["planner_ms_p50"] > 0
 
 

@@ -9,6 +9,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from agents import make_agent
+from agents.episode import run_episode
 from agents.mpc import MPCSolution
 
 
@@ -147,3 +148,19 @@ def test_demo_cli_writes_the_figures(tmp_path, capsys) -> None:
     out = capsys.readouterr().out
     assert "smpc_fmpc  crashed=False" in out
     assert demo.main(["--agents", "mpc", "--out", str(tmp_path)]) == 2
+
+
+def test_faults_hit_only_their_target_and_the_invariant_is_counted() -> None:
+    from agents.metrics import episode_metrics
+
+    # Every SMPC solve fails: the EV lives on the initial failsafe, then the terminal law.
+    log = run_episode("thesis_linear_lk", "smpc_fmpc", 0, agent_config={"solver": {"fail_rate": 1.0,
+                      "fault_target": "smpc"}})  # fmt: skip
+    m = episode_metrics(log)
+    assert not log.crashed and "smpc" not in log.applied and m["invariant_violations"] == 0
+    assert all(s["fmpc_feasible"] is None for s in log.steps[1:])  # no SMPC, so no FMPC after it
+    # Every FMPC solve fails, the initial one too: no failsafe is ever certified.
+    log = run_episode("thesis_linear_lk", "smpc_fmpc", 0, agent_config={"solver": {"fail_rate": 1.0,
+                      "fault_target": "fmpc", "fault_kind": "timeout"}})  # fmt: skip
+    assert episode_metrics(log)["invariant_violations"] == len(log.steps)
+    assert all("injected solver timeout" in s["fmpc_reason"] for s in log.steps if s["fmpc_feasible"] is False)

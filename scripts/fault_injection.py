@@ -1,0 +1,123 @@
+"""Fault injection: SMPC + FMPC with solves that fail or time out at a given rate.
+
+For each fault rate and target (SMPC only, FMPC only, both; failures reported at once,
+or timeouts whose result is discarded) the planner drives the same seeded episodes of a
+scenario; the agent must keep applying certified inputs (the stored failsafe, then the
+terminal law). Reports collisions, road departures, invariant violations, failsafe rate
+and mean speed, and plots the collision rate (95 % Wilson) against the fault rate.
+
+Usage: ``python scripts/fault_injection.py [--episodes 20] [--rates 0,0.05,0.2,0.5]
+[--scenario random_two_lane] [--workers 2] --out results/faults``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.atomic import atomic_path, write_text_atomic
+from agents.benchmark import rows_to_csv, wilson_interval
+from agents.episode import run_episode
+from agents.metrics import episode_metrics
+
+CASES = (("both", "fail"), ("smpc", "fail"), ("fmpc", "fail"), ("both", "timeout"))
+"""(target, kind) of the faults."""
+
+
+def one(job: tuple[str, float, str, str, int]) -> dict[str, Any]:
+    scenario, rate, target, kind, seed = job
+    solver = {"fail_rate": rate, "fault_target": target, "fault_kind": kind}
+    log = run_episode(scenario, "smpc_fmpc", seed, agent_config={"solver": solver})
+    injected = sum("injected" in f"{s.get('smpc_reason', '')} {s.get('fmpc_reason', '')}" for s in log.steps)
+    return {"scenario": scenario, "agent": f"{target}/{kind}@{rate:g}", "episode": seed, "seed": seed,
+            "status": "ok", "error": "", **episode_metrics(log), "injected_steps": injected}  # fmt: skip
+
+
+def aggregate(rows: list[dict[str, Any]], rates: Sequence[float]) -> dict[str, list[dict[str, float]]]:
+    table: dict[str, list[dict[str, float]]] = {}
+    for target, kind in CASES:
+        points = []
+        for rate in rates:
+            group = [r for r in rows if r["agent"] == f"{target}/{kind}@{rate:g}"]
+            hits = np.array([r["collision"] for r in group])
+            low, high = wilson_interval(float(hits.mean()), len(group))
+            points.append({
+                "fault_rate": rate, "episodes": len(group), "collision_rate": float(hits.mean()),
+                "collision_low": low, "collision_high": high,
+                "offroad": int(sum(r["offroad"] for r in group)),
+                "invariant_violations": int(np.nansum([r["invariant_violations"] for r in group])),
+                "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),
+                "steps_with_injected_fault": int(sum(r["injected_steps"] for r in group)),
+                "mean_speed": float(np.mean([r["mean_speed"] for r in group])),
+            })  # fmt: skip
+        table[f"{target}/{kind}"] = points
+    return table
+
+
+def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for case, points in table.items():
+        rate = np.array([p["fault_rate"] for p in points])
+        coll = np.array([p["collision_rate"] for p in points])
+        err = [coll - [p["collision_low"] for p in points], [p["collision_high"] for p in points] - coll]
+        axes[0].errorbar(rate, coll, yerr=err, marker="o", capsize=3, label=case)
+        axes[1].plot(rate, [p["failsafe_rate"] for p in points], marker="o", label=case)
+        axes[2].plot(rate, [p["mean_speed"] for p in points], marker="o", label=case)
+    for ax, label in zip(axes, ("collision rate [-] (95 % Wilson)", "failsafe-applied rate [-]",
+                                "mean speed [m/s]"), strict=True):  # fmt: skip
+        ax.set(xlabel="injected fault rate [-]", ylabel=label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, title="target / kind", title_fontsize=7)
+    fig.suptitle(f"SMPC + FMPC with solver faults on {scenario} ({points[0]['episodes']} episodes per point)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="random_two_lane")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--rates", default="0,0.05,0.2,0.5")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args(argv)
+    rates = [float(x) for x in args.rates.split(",")]
+    if args.episodes <= 0 or not all(0 <= r <= 1 for r in rates):
+        parser.error("--episodes must be > 0 and every rate in [0, 1]")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(args.scenario, r, t, k, s) for t, k in CASES for r in rates for s in range(args.episodes)]
+    if args.workers == 1:
+        rows = [one(job) for job in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            rows = list(pool.map(one, jobs, chunksize=4))
+    table = aggregate(rows, rates)
+    write_text_atomic(out / "faults.csv", rows_to_csv(rows))
+    write_text_atomic(out / "faults.json", json.dumps(table, indent=2))
+    plot(table, out / "faults.png", args.scenario)
+    for case, points in table.items():
+        print(case)
+        for p in points:
+            print(f"  rate {p['fault_rate']:<5g} collisions {p['collision_rate']:.2f} [{p['collision_low']:.2f}, "
+                  f"{p['collision_high']:.2f}]  off road {p['offroad']}  invariant violations "
+                  f"{p['invariant_violations']}  failsafe {p['failsafe_rate']:.3f}  injected steps "
+                  f"{p['steps_with_injected_fault']}  speed {p['mean_speed']:.2f}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
