@@ -409,7 +409,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     errors = sum(r["status"] != "ok" for r in rows)
-    print(f"{len(rows)} episodes ({errors} errors) in {out}: episodes.csv, summary.json, summary.md")
+    written = "episodes.csv, summary.json, summary.md" + ("" if args.no_plots else ", plots/")
+    print(f"{len(rows)} episodes ({errors} errors) in {out}: {written}")
     return 0
 
 

@@ -157,6 +157,9 @@ def train(
                 checkpoint()
             return True
 
+    if algo == "ppo" and timesteps < n_envs * params["n_steps"] and progress:
+        print(f"note: PPO collects whole rollouts of {n_envs} x {params['n_steps']} steps; "
+              f"--timesteps {timesteps} becomes {n_envs * params['n_steps']}", file=sys.stderr)  # fmt: skip
     model.learn(total_timesteps=timesteps, callback=Periodic())
     if not history or history[-1]["timesteps"] != model.num_timesteps:
         checkpoint()
@@ -165,6 +168,7 @@ def train(
         "scenario": scenario,
         "seed": seed,
         "timesteps": int(model.num_timesteps),
+        "requested_timesteps": timesteps,
         "train_wall_s": round(time.perf_counter() - start, 1),
         "threads": threads,
         "command": command,
