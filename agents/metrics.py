@@ -7,8 +7,8 @@ import numpy as np
 from agents.episode import EpisodeLog
 
 METRICS = (
-    "collision", "offroad", "distance", "mean_speed", "mean_speed_error", "tvs_overtaken", "tv_lane_changes",
-    "min_gap", "min_ttc",
+    "collision", "rear_collision", "offroad", "distance", "mean_speed", "mean_speed_error", "tvs_overtaken",
+    "tv_lane_changes", "min_gap", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
     "invariant_violations",
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
@@ -19,6 +19,9 @@ METRICS = (
 def episode_metrics(log: EpisodeLog) -> dict[str, float]:
     """Safety, efficiency, comfort and compute figures of one episode.
 
+    - ``rear_collision``: the collision came from behind: the nearest TV at the last step
+      is behind the EV's centre and faster (a TV ran into the EV; our TVs do not react to
+      the EV, and the thesis' safe set, 3.3, bounds the EV only by TVs ahead).
     - ``min_gap``: smallest bumper-to-bumper distance to a TV that overlaps the EV laterally [m]
       (negative: the bodies overlap).
     - ``min_ttc``: smallest time to collision with such a TV ahead that the EV closes on [s].
@@ -35,6 +38,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
     speed = ego[:, 4]
     out: dict[str, float] = {
         "collision": float(log.crashed),
+        "rear_collision": _rear_collision(log, ego, tvs),
         "offroad": float(log.offroad),
         "distance": float(ego[-1, 0] - ego[0, 0]),
         "mean_speed": float(speed.mean()),
@@ -79,3 +83,12 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
         planner_ms_max=float(ms.max()) if ms.size else float("nan"),
     )  # fmt: skip
     return {name: out[name] for name in METRICS}
+
+
+def _rear_collision(log: EpisodeLog, ego: np.ndarray, tvs: np.ndarray) -> float:
+    if not log.crashed or not tvs.size:
+        return 0.0
+    ds = tvs[-1, :, 0] - ego[-1, 0]
+    dd = tvs[-1, :, 2] - ego[-1, 1]
+    nearest = int(np.argmin(np.hypot(ds, dd)))
+    return float(ds[nearest] < 0 and tvs[-1, nearest, 1] > ego[-1, 2])

@@ -47,6 +47,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         "episodes": len(rows),
         "errors": len(rows) - len(ok),
         "collisions": sum(_num(r, "collision") > 0 for r in ok),
+        "from_behind": sum(_num(r, "rear_collision") > 0 for r in ok),
         "offroad": sum(_num(r, "offroad") > 0 for r in ok),
         "near_misses": sum(_num(r, "min_gap") < NEAR_GAP or _num(r, "min_ttc") < NEAR_TTC for r in ok),
         "failsafe_episodes": sum(_num(r, "failsafe_rate") > 0 for r in ok),
@@ -65,15 +66,16 @@ def report(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
         table[agent] = {"all": tally(mine)}
         for group in sorted({group_of(r) for r in mine}):
             table[agent][group] = tally([r for r in mine if group_of(r) == group])
-    cols = ("episodes", "collisions", "offroad", "near_misses", "failsafe_episodes", "smpc_feasible_rate",
-            "fmpc_feasible_rate", "invariant_violations", "mean_speed")  # fmt: skip
+    cols = ("episodes", "collisions", "from_behind", "offroad", "near_misses", "failsafe_episodes",
+            "smpc_feasible_rate", "fmpc_feasible_rate", "invariant_violations", "mean_speed")  # fmt: skip
     lines = ["| agent | part of the family | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
     for agent, groups in table.items():
         for group, t in groups.items():
             cells = [f"{t[c]:.3f}" if isinstance(t[c], float) else str(t[c]) for c in cols]
             name = f"**{group}**" if group == "all" else group
             lines.append(f"| {agent} | {name} | " + " | ".join(cells).replace("nan", "-") + " |")
-    legend = (f"Near miss: min bumper gap < {NEAR_GAP} m or min TTC < {NEAR_TTC} s. Rates are means over "
+    legend = ("from_behind: collisions in which a faster TV from behind ran into the EV. "
+              f"Near miss: min bumper gap < {NEAR_GAP} m or min TTC < {NEAR_TTC} s. Rates are means over "
               "episodes of per-step fractions; invariant violations count SMPC + FMPC steps without a "
               "certified failsafe.")  # fmt: skip
     return legend + "\n\n" + "\n".join(lines) + "\n", table

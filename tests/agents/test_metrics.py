@@ -52,3 +52,11 @@ def test_metrics_of_a_real_episode() -> None:
 def test_tv_lane_changes_counts_a_lane_change() -> None:
     log = run_episode("thesis_bicycle_lc", "idm", 0)  # the TV changes to the left lane
     assert episode_metrics(log)["tv_lane_changes"] == 1.0
+
+
+def test_a_tv_from_behind_is_told_apart() -> None:
+    log = _log()
+    log.crashed = True
+    assert episode_metrics(log)["rear_collision"] == 0.0  # the EV closed on the TV ahead
+    log.tvs = [np.array([[30.0 * 0.2 * k - 4.0, 35.0, 1.75, 0.0]]) for k in range(3)]
+    assert episode_metrics(log)["rear_collision"] == 1.0  # a faster TV 4 m behind
