@@ -43,3 +43,16 @@ def test_campaign_100_episodes(tmp_path: Path, capsys) -> None:
     assert {r["status"] for r in rows} == {"ok"} and len(combined) == 100
     assert hits(combined) == 0
     assert any(float(r["tv_lane_changes"]) > 0 for r in combined)
+
+
+@pytest.mark.xfail(strict=True, reason="open (issue 6): the terminal law keeps the EV alongside a TV that then cuts in")
+@pytest.mark.parametrize("seed", (128, 155, 227, 266, 463))
+def test_safety_family_known_collisions(seed: int) -> None:
+    """The five SMPC + FMPC collisions of the 1000-episode safety campaign. All happen on
+    the terminal law after the stored failsafe ran out: a TV beside or just behind the EV
+    changes into its lane. strict: the day a fix makes one pass, this test says so."""
+    from gridmpc_env.families import load_family
+
+    family = load_family("safety")
+    log = run_episode(family.base, "smpc_fmpc", seed, env_config=family.sample(seed))
+    assert not log.crashed
