@@ -39,11 +39,12 @@ def _interval(m: dict[str, float]) -> tuple[float, float, float]:
     return mean, max(down, 0.0), max(up, 0.0)
 
 
-def _save(fig: Any, path: Path) -> None:
+def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
+    """Save a matplotlib figure atomically (a reader never sees half a PNG) and close it."""
     import matplotlib.pyplot as plt
 
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
+        fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
 
 
@@ -74,7 +75,7 @@ def bar_charts(summary: dict[str, Any], path: Path) -> None:
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Per scenario and agent: mean and 95 % interval (rates: Wilson; others: t)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
@@ -107,7 +108,7 @@ def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
         ax.set_visible(False)
     fig.suptitle("Speed against safety (up and left is better; bars: 95 % intervals, Wilson for the rate)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def write_plots(summary: dict[str, Any], folder: Path) -> list[Path]:

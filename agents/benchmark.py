@@ -270,6 +270,14 @@ def _execute(jobs: Sequence[Job], workers: int, executor: str = "local", ray_add
     return _execute_pool(jobs, workers)
 
 
+def parallel_map(function: Any, jobs: Sequence[Any], workers: int) -> list[Any]:
+    """``[function(job) for job in jobs]``, in order, in ``workers`` processes when > 1."""
+    if workers <= 1:
+        return [function(job) for job in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(function, jobs, chunksize=4))
+
+
 def _execute_pool(jobs: Sequence[Job], workers: int) -> Iterable[dict[str, Any]]:
     pool = ProcessPoolExecutor(max_workers=workers)
     try:

@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.atomic import atomic_path, write_text_atomic
+from agents.bench_plots import save_figure
 from agents.rl import ALGORITHMS, interface, interface_digest, manifest_path, versions
 from gridmpc_env import available_scenarios, load_scenario
 from gridmpc_env.wrappers import RLObservation
@@ -104,9 +105,7 @@ def plot_learning_curve(history: list[dict[str, float]], path: Path, title: str)
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def train(

@@ -15,14 +15,14 @@ from __future__ import annotations
 import argparse
 import json
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.atomic import atomic_path, write_text_atomic
-from agents.benchmark import rows_to_csv, wilson_interval
+from agents.atomic import write_text_atomic
+from agents.bench_plots import save_figure
+from agents.benchmark import parallel_map, rows_to_csv, wilson_interval
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 
@@ -81,9 +81,7 @@ def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) ->
         ax.legend(fontsize=7, title="target / kind", title_fontsize=7)
     fig.suptitle(f"SMPC + FMPC with solver faults on {scenario} ({points[0]['episodes']} episodes per point)")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -100,11 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.scenario, r, t, k, s) for t, k in CASES for r in rates for s in range(args.episodes)]
-    if args.workers == 1:
-        rows = [one(job) for job in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            rows = list(pool.map(one, jobs, chunksize=4))
+    rows = parallel_map(one, jobs, args.workers)
     table = aggregate(rows, rates)
     write_text_atomic(out / "faults.csv", rows_to_csv(rows))
     write_text_atomic(out / "faults.json", json.dumps(table, indent=2))

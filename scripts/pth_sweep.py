@@ -16,14 +16,13 @@ import argparse
 import json
 import math
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.atomic import atomic_path
-from agents.benchmark import rows_to_csv, wilson_interval, write_atomic
+from agents.bench_plots import save_figure
+from agents.benchmark import parallel_map, rows_to_csv, wilson_interval, write_atomic
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 
@@ -81,9 +80,7 @@ def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) ->
         ax.legend(fontsize=8)
     fig.suptitle(f"p_th sweep on {scenario} ({points[0]['episodes']} seeded episodes per point)")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -100,11 +97,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(args.scenario, a, p, s) for a in AGENTS for p in thresholds for s in range(args.episodes)]
-    if args.workers == 1:
-        rows = [one(job) for job in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            rows = list(pool.map(one, jobs, chunksize=4))
+    rows = parallel_map(one, jobs, args.workers)
     table = aggregate(rows, thresholds)
     write_atomic(out / "pth_sweep.csv", rows_to_csv(rows))
     write_atomic(out / "pth_sweep.json", json.dumps(table, indent=2))

@@ -23,7 +23,8 @@ import numpy as np
 
 import gridmpc_env  # noqa: F401  (registers the env)
 from agents import make_agent
-from agents.atomic import atomic_path, write_text_atomic
+from agents.atomic import write_text_atomic
+from agents.bench_plots import save_figure
 
 
 def rss_mb() -> float:
@@ -93,9 +94,7 @@ def plot(result: dict, path: Path) -> None:
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
