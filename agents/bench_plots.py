@@ -39,6 +39,14 @@ def _interval(m: dict[str, float]) -> tuple[float, float, float]:
     return mean, max(down, 0.0), max(up, 0.0)
 
 
+def collision_rate_errorbar(ax: Any, x: Any, points: list[dict[str, float]], label: str) -> None:
+    """Collision rate against ``x`` with its Wilson interval (``collision_rate`` / ``_low`` / ``_high``)."""
+    rate = np.array([p["collision_rate"] for p in points])
+    low = np.array([p["collision_low"] for p in points])
+    high = np.array([p["collision_high"] for p in points])
+    ax.errorbar(x, rate, yerr=[rate - low, high - rate], marker="o", capsize=3, label=label)
+
+
 def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
     """Save a matplotlib figure atomically (a reader never sees half a PNG) and close it."""
     import matplotlib.pyplot as plt

@@ -141,10 +141,6 @@ def _variant(config: dict[str, Any]) -> dict[str, Any]:
             "ego_model": config.get("ego", {}).get("model", ""), "tvs": count}  # fmt: skip
 
 
-write_atomic = write_text_atomic
-"""Write via a temporary file in the same folder and rename: never half-written."""
-
-
 def rows_to_csv(rows: Iterable[dict[str, Any]]) -> str:
     import io
 
@@ -238,15 +234,15 @@ def run(
     bar = _progress_bar(len(jobs)) if progress and jobs else None
     for row in _execute(jobs, workers, executor, ray_address):
         rows.append(row)
-        write_atomic(csv_path, rows_to_csv(rows))  # every finished episode is kept
+        write_text_atomic(csv_path, rows_to_csv(rows))  # every finished episode is kept
         if bar is not None:
             bar.set_postfix_str(f"{row['scenario']} / {row['agent']}", refresh=False)
             bar.update()
     if bar is not None:
         bar.close()
     summary = summarize(rows)
-    write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True))
-    write_atomic(out / "summary.md", summary_markdown(summary))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True))
+    write_text_atomic(out / "summary.md", summary_markdown(summary))
     if plots:
         from agents.bench_plots import write_plots
 

@@ -13,6 +13,7 @@ command, seed, budget, versions, digest, spaces, evaluation history).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from importlib import metadata, resources
@@ -55,8 +56,11 @@ def interface(env: gym.Env) -> dict[str, Any]:
 
 def interface_digest(env: gym.Env) -> str:
     """Short SHA-256 of :func:`interface` (stable across runs and machines)."""
-    text = json.dumps(interface(env), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return _digest(interface(env))
+
+
+def _digest(fields: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def versions() -> dict[str, str]:
@@ -112,9 +116,9 @@ def check_model(model_path: str | Path, env: gym.Env) -> dict[str, Any]:
     if not path.is_file():
         raise ModelError(f"model file not found: {path}")
     manifest = read_manifest(path)
-    digest = interface_digest(env)
+    ours = interface(env)
+    digest = _digest(ours)
     if manifest["interface_digest"] != digest:
-        ours = interface(env)
         theirs = manifest.get("interface", {})
         diff = [f"{k}: model {theirs.get(k)!r} vs env {v!r}" for k, v in ours.items() if theirs.get(k) != v]
         scenario = unwrap(env).config.name
@@ -123,6 +127,17 @@ def check_model(model_path: str | Path, env: gym.Env) -> dict[str, Any]:
             f"(digest {manifest['interface_digest']} vs {digest}; " + "; ".join(diff or ["unknown fields"]) + ")"
         )
     return manifest
+
+
+@functools.lru_cache(maxsize=8)
+def _load_model(path: str, algo: str, mtime_ns: int) -> Any:
+    """The SB3 model at ``path``, loaded once per process (the runner builds an agent per
+    episode; the policies are stateless, so agents can share it). ``mtime_ns`` keys a
+    retrained file to a fresh load."""
+    from stable_baselines3 import PPO, SAC
+
+    cls: type[PPO] | type[SAC] = PPO if algo == "ppo" else SAC
+    return cls.load(path, device="cpu")
 
 
 class SB3Agent:
@@ -138,16 +153,14 @@ class SB3Agent:
         self.features = RLObservation(env)
         algo = self.manifest["algo"]
         import torch
-        from stable_baselines3 import PPO, SAC
 
         if torch_threads is not None:
             # One observation per call: intra-op threads only add overhead (7 ms instead of
             # 0.3 ms per step when the other cores are busy, as in a parallel benchmark).
             torch.set_num_threads(torch_threads)
 
-        cls: type[PPO] | type[SAC] = PPO if algo == "ppo" else SAC
         try:
-            self.model = cls.load(str(model_path), device="cpu")
+            self.model = _load_model(str(Path(model_path).resolve()), algo, Path(model_path).stat().st_mtime_ns)
         except Exception as err:  # SB3 raises many kinds for a corrupt zip
             raise ModelError(f"cannot load {algo} model {model_path}: {type(err).__name__}: {err}") from None
         if self.model.observation_space.shape != self.features.observation_space.shape:

@@ -19,7 +19,7 @@ from typing import Any, Literal
 import numpy as np
 
 from gridmpc_env._validation import build, check, check_interval
-from gridmpc_env.scenarios import read_yaml, resolve_config
+from gridmpc_env.scenarios import load_scenario, read_yaml, resolve_config
 
 FAMILY_PREFIX = "family:"
 ARC_SWEEP = 2.8
@@ -80,7 +80,7 @@ class ScenarioFamily:
             road.update(curvature=k, curve_start=start, length=start + ARC_SWEEP / abs(k))
         model = str(self.ego_models[int(rng.integers(len(self.ego_models)))])
         ev_lane = int(rng.integers(lanes))
-        lane_width = 3.5
+        lane_width = float(load_scenario(self.base)["road"]["lane_width"])
         count = int(rng.integers(self.tvs[0], self.tvs[1] + 1))
         return {
             "duration": self.duration,

@@ -17,11 +17,13 @@ import json
 import time
 from collections import defaultdict
 from collections.abc import Sequence
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import gridmpc_env  # noqa: F401
+from agents.atomic import write_text_atomic
 from gridmpc_env.demo import LaneKeepingDriver
 from gridmpc_env.env import unwrap
 from gridmpc_env.grid.pipeline import GridPipeline
@@ -105,8 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if 2 in table and 8 in table:
         print(f"median ratio 8 TVs / 2 TVs: {table[8]['median_ms'] / table[2]['median_ms']:.2f}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(table, f, indent=2)
+        write_text_atomic(Path(args.json), json.dumps(table, indent=2))
     return 0
 
 

@@ -17,9 +17,11 @@ import argparse
 import json
 from collections import defaultdict
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
+from agents.atomic import write_text_atomic
 from agents.episode import run_episode
 
 COUNTS = (1, 2, 4, 8)
@@ -106,8 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         box_plot(samples, args.plot)
         print(f"box plot: {args.plot}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(table, f, indent=2)
+        write_text_atomic(Path(args.json), json.dumps(table, indent=2))
     return 0
 
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from agents.atomic import write_text_atomic
-from agents.bench_plots import save_figure
+from agents.bench_plots import collision_rate_errorbar, save_figure
 from agents.benchmark import parallel_map, rows_to_csv, wilson_interval
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
@@ -69,9 +69,7 @@ def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) ->
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for case, points in table.items():
         rate = np.array([p["fault_rate"] for p in points])
-        coll = np.array([p["collision_rate"] for p in points])
-        err = [coll - [p["collision_low"] for p in points], [p["collision_high"] for p in points] - coll]
-        axes[0].errorbar(rate, coll, yerr=err, marker="o", capsize=3, label=case)
+        collision_rate_errorbar(axes[0], rate, points, case)
         axes[1].plot(rate, [p["failsafe_rate"] for p in points], marker="o", label=case)
         axes[2].plot(rate, [p["mean_speed"] for p in points], marker="o", label=case)
     for ax, label in zip(axes, ("collision rate [-] (95 % Wilson)", "failsafe-applied rate [-]",

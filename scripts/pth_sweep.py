@@ -21,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.bench_plots import save_figure
-from agents.benchmark import parallel_map, rows_to_csv, wilson_interval, write_atomic
+from agents.atomic import write_text_atomic
+from agents.bench_plots import collision_rate_errorbar, save_figure
+from agents.benchmark import parallel_map, rows_to_csv, wilson_interval
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 
@@ -67,9 +68,7 @@ def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) ->
         p = [x["p_th"] for x in points]
         axes[0].plot(p, [x["mean_speed"] for x in points], marker="o", label=agent)
         axes[1].plot(p, [x["mean_min_gap"] for x in points], marker="o", label=agent)
-        rate = np.array([x["collision_rate"] for x in points])
-        err = [rate - [x["collision_low"] for x in points], [x["collision_high"] for x in points] - rate]
-        axes[2].errorbar(p, rate, yerr=err, marker="o", capsize=3, label=agent)
+        collision_rate_errorbar(axes[2], p, points, agent)
     axes[0].set_ylabel("mean speed [m/s]")
     axes[1].set_ylabel("mean of min bumper gap [m]")
     axes[2].set_ylabel("collision rate [-] (95 % Wilson)")
@@ -99,8 +98,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     jobs = [(args.scenario, a, p, s) for a in AGENTS for p in thresholds for s in range(args.episodes)]
     rows = parallel_map(one, jobs, args.workers)
     table = aggregate(rows, thresholds)
-    write_atomic(out / "pth_sweep.csv", rows_to_csv(rows))
-    write_atomic(out / "pth_sweep.json", json.dumps(table, indent=2))
+    write_text_atomic(out / "pth_sweep.csv", rows_to_csv(rows))
+    write_text_atomic(out / "pth_sweep.json", json.dumps(table, indent=2))
     plot(table, out / "pth_sweep.png", args.scenario)
     for agent, points in table.items():
         print(agent)
