@@ -29,7 +29,7 @@ from agents.settings import PlannerSettings
 from gridmpc_env.env import GridMPCHighwayEnv
 from gridmpc_env.grid.pipeline import GridPipeline, PlannerGrids
 from gridmpc_env.grid.region import Regions
-from gridmpc_env.observation import TV_FEATURES
+from gridmpc_env.observation import TV_FEATURES, validate_observation
 
 _TV = {name: i for i, name in enumerate(TV_FEATURES)}
 Mode = Literal["smpc", "smpc_fmpc"]
@@ -72,8 +72,7 @@ class GridMPCAgent:
             settings.lane_policy, env.geometry.lanes, env.geometry.lane_width, initial
         )
         self.rng = np.random.default_rng(0)
-        space = env.observer.space()
-        self._shapes = {key: space[key].shape for key in ("ego", "tvs")}
+        self._space = env.observer.space()
         self.last_step_info: dict[str, Any] = {}
         self.reset()
 
@@ -101,7 +100,7 @@ class GridMPCAgent:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         """The normalized action for ``observation`` (a single env, or a batch of one)."""
-        batched = np.ndim(observation["ego"]) == 2
+        batched = isinstance(observation, dict) and "ego" in observation and np.ndim(observation["ego"]) == 2
         if batched:
             if observation["ego"].shape[0] != 1:
                 count = observation["ego"].shape[0]
@@ -181,10 +180,23 @@ class GridMPCAgent:
 
     # --- helpers ---------------------------------------------------------------------------
     def _solve_fmpc(self, x_start, regions: Regions, guess, tvs, s_end=None, s_now=None) -> MPCSolution:
+        """The FMPC toward the terminal set of the lane its guess ends in. The set depends on
+        that lane (which TVs bound it), so a solution that ends in another lane is solved
+        once more around itself, and refused if it still misses its own lane's set."""
         d_ref = self._lane_centre(float(x_start[2]))
-        terminal = self._terminal(x_start, guess[0][-1], tvs, self._reach, s_end, s_now)
-        v_ref = min(self.env.config.ego.reference_speed, terminal.max_speed)
-        return self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng)
+        for _ in range(2):
+            terminal = self._terminal(x_start, guess[0][-1], tvs, self._reach, s_end, s_now)
+            v_ref = min(self.env.config.ego.reference_speed, terminal.max_speed)
+            solution = self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng)
+            if not solution.feasible or self._lane_centre(solution.x[-1, 2]) == self._lane_centre(guess[0][-1, 2]):
+                return solution
+            guess = (solution.x, solution.u)
+        end = solution.x[-1]
+        own = self._terminal(x_start, end, tvs, self._reach, s_end, s_now)
+        tol = self.settings.solver.constraint_tolerance
+        if end[0] > own.max_s + tol or end[0] < own.min_s - tol or self.model.speed(end) > own.max_speed + tol:
+            return solution._replace(feasible=False, reason="verification: misses the terminal set of its end lane")
+        return solution
 
     def _fmpc_guess(self, x1, tvs):
         """FMPC warm start from x_1: the stored failsafe from the next step on (it is what
@@ -290,7 +302,7 @@ class GridMPCAgent:
             passing = relevant & can_pass & (~can_stay_behind | (x_terminal[0] > nominal))
             behind = relevant & ~passing
             if behind.any():
-                max_s = float(np.min(s_end[behind, 0] - gaps[behind]))
+                max_s = float(np.min(s_end[behind, 0] - gaps[behind] - self._braking_margin(tvs, s_now)[behind]))
             if passing.any():
                 min_s = float(np.max(s_end[passing, 1] + gaps[passing]))
             relevant = behind
@@ -299,6 +311,24 @@ class GridMPCAgent:
             steering, heading = self.model.steady_steering(float(x_terminal[0]), float(x_terminal[2]))
             return Terminal(max_speed, max_s, min_s, steering, heading)
         return Terminal(max_speed, max_s, min_s, 0.0, 0.0)
+
+    def _braking_margin(self, tvs: np.ndarray, s_now: float | None) -> np.ndarray:
+        """Extra gap behind each TV slot that keeps the terminal set invariant when the TV
+        brakes as hard as its model allows, during the horizon and after it [m].
+
+        The terminal speed bound is the TV's speed now (thesis 3.3), but by the horizon's
+        end the TV may be slower by its braking bound b_TV times the horizon. From there the
+        terminal law (braking b_EV > b_TV) catches up with the TV's speed while the gap
+        shrinks by at most dv^2 / (2 (b_EV - b_TV)): the classic safe-distance argument.
+        """
+        b_tv = -float(self.env.tv_dynamics.u_min[0])  # total acceleration bound, noise included
+        b_ev = min(self.settings.terminal_brake, -float(self.model.u_min[0]))
+        steps = self.settings.horizon_fmpc + (0 if s_now is None else 1)  # an FMPC from x_1 ends one step later
+        v_tv = np.maximum(tvs[:, _TV["v_s"]], 0.0)
+        slowdown = np.minimum(v_tv, b_tv * steps * self.dt)
+        if b_ev <= b_tv:
+            return np.where(slowdown > 0, np.inf, 0.0)
+        return slowdown**2 / (2.0 * (b_ev - b_tv))
 
     def _reachable_s(self, x, n: int) -> tuple[float, float]:
         """Smallest and largest s the EV can reach in n steps (full braking / acceleration)."""
@@ -326,6 +356,11 @@ class GridMPCAgent:
         an EV driving at that lane's centre (``reach``: worst-case (d_min, d_max) of each TV's
         centre over the horizon, eq. 3.14).
 
+        What the safe set assumes of the others (``tv_behaviour.responsible`` in the env):
+        TVs behind or beside the EV do not drive into it, and a TV begins a lane change only
+        into a gap the vehicle behind can follow it in braking gently (MOBIL's criterion),
+        which the terminal law's braking covers. A TV that has begun one shows in ``reach``.
+
         The thesis' terminal set looks only at the EV's lane, which is not invariant against
         a TV that is already drifting toward it: such a TV may cut in after the horizon.
         """
@@ -345,14 +380,7 @@ class GridMPCAgent:
         return float(self.env.geometry.lane_centre(self.env.geometry.lane_index(d)))
 
     def _check_observation(self, obs: dict[str, np.ndarray]) -> None:
-        shapes = self._shapes
-        for key, shape in shapes.items():
-            if key not in obs:
-                raise ValueError(f"observation lacks '{key}' (expected keys {sorted(shapes)})")
-            if np.shape(obs[key]) != shape:
-                raise ValueError(f"observation['{key}'] has shape {np.shape(obs[key])}, expected {shape}")
-            if not np.all(np.isfinite(obs[key])):
-                raise ValueError(f"observation['{key}'] holds NaN or inf")
+        validate_observation(obs, self._space, keys=("ego", "tvs"))  # the planner reads only these
 
     def _step_info(self, smpc: MPCSolution, fmpc: MPCSolution | None, applied: str, grids: PlannerGrids) -> dict:
         return {

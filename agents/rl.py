@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from gridmpc_env.env import unwrap
+from gridmpc_env.observation import validate_observation
 from gridmpc_env.wrappers import RLObservation
 
 ALGORITHMS = ("ppo", "sac")
@@ -151,6 +152,7 @@ class SB3Agent:
     def __init__(self, model_path: str | Path, env: gym.Env, torch_threads: int | None = 1) -> None:
         self.manifest = check_model(model_path, env)
         self.features = RLObservation(env)
+        self._space = unwrap(env).observer.space()
         algo = self.manifest["algo"]
         import torch
 
@@ -180,6 +182,7 @@ class SB3Agent:
         self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:  # fmt: skip
+        validate_observation(observation, self._space)
         features = self.features.observation(observation)
         action, _ = self.model.predict(features, deterministic=deterministic)
         return np.asarray(action, dtype=float), None

@@ -101,8 +101,9 @@ class PlannerSettings:
     """Override of the env's grid p_th (the p_th sweep); None keeps the env's value."""
     heading_pad: float = 0.01
     """Extra heading error [rad] assumed when padding the bicycle's footprint."""
-    terminal_brake: float = 4.0
-    """Deceleration of the terminal control law past the failsafe sequence [m/s^2]."""
+    terminal_brake: float = 6.0
+    """Largest deceleration of the terminal control law past the failsafe sequence [m/s^2];
+    it must exceed the TVs' braking bound, which the terminal set's gap is sized for."""
     terminal_gap: float = 1.0
     """Bumper gap the FMPC's terminal state keeps behind a TV that may cut in [m]."""
     cut_in_margin: float = 0.6

@@ -8,7 +8,7 @@ key. The defaults themselves describe the randomized two-lane scenario.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 from gridmpc_env._validation import as_dict, build, check, check_interval
@@ -222,6 +222,60 @@ class TVModelConfig:
 
 
 @dataclass(frozen=True)
+class TVBehaviourConfig:
+    """How the simulated TVs actually drive, beyond the shared model. The planner never reads
+    this section: it keeps planning with ``tv_model``, which is the point of the stress keys.
+    """
+
+    responsible: bool = False
+    """TVs obey what the failsafe's safe set (thesis 3.3) assumes of the vehicles behind and
+    beside the EV, as highway-env's IDM / MOBIL vehicles do: a TV brakes (within its
+    ``tv_model.accel`` bound) for the vehicle ahead of it, and starts its lane change only
+    once the MOBIL safety criterion holds in the target lane. Off: TVs ignore the EV."""
+    time_gap: float = 1.5
+    """IDM desired time gap T [s] (highway-env's ``IDMVehicle.TIME_WANTED``)."""
+    distance: float = 5.0
+    """IDM jam distance s_0 [m] (highway-env's ``DISTANCE_WANTED`` less the length)."""
+    comfort_accel: float = 3.0
+    """IDM maximum acceleration a [m/s^2] (``COMFORT_ACC_MAX``)."""
+    comfort_decel: float = 5.0
+    """IDM comfortable deceleration b [m/s^2] (``-COMFORT_ACC_MIN``)."""
+    max_braking_imposed: float = 2.0
+    """MOBIL safety criterion: a lane change may not make the new follower, or the TV itself
+    behind its new leader, brake harder than this [m/s^2] (``LANE_CHANGE_MAX_BRAKING_IMPOSED``)."""
+    violation: float = 1.0
+    """Assumption stress (Assumption 5 broken for > 1): the TVs' noise std and their
+    acceleration and lateral-speed bounds are this many times ``tv_model``'s [-]."""
+    observation_violation: float = 1.0
+    """Assumption stress: the measurement noise std is this many times ``tv_model``'s, whose
+    bound the planner keeps using (needs ``tv_model.observation_noise``) [-]."""
+
+    def __post_init__(self) -> None:
+        for name in ("time_gap", "distance", "max_braking_imposed"):
+            check(getattr(self, name) >= 0, name, f"must be >= 0, got {getattr(self, name)}")
+        for name in ("comfort_accel", "comfort_decel"):
+            check(getattr(self, name) > 0, name, f"must be > 0 m/s^2, got {getattr(self, name)}")
+        for name in ("violation", "observation_violation"):
+            check(
+                getattr(self, name) >= 1.0, name, f"must be >= 1 (1 = the modelled bounds), got {getattr(self, name)}"
+            )
+
+    def actual_tv_model(self, model: TVModelConfig) -> TVModelConfig:
+        """The TV model the simulated TVs really follow: ``model`` with its noise and bounds
+        scaled by ``violation``."""
+        if self.violation == 1.0:
+            return model
+        scale = lambda pair: tuple(self.violation * x for x in pair)  # noqa: E731
+        return replace(
+            model,
+            accel=scale(model.accel),
+            lateral_accel=scale(model.lateral_accel),
+            lateral_speed=scale(model.lateral_speed),
+            noise_std=scale(model.noise_std),
+        )
+
+
+@dataclass(frozen=True)
 class RandomTrafficConfig:
     """Seeded random TVs drawn at every reset (the ``random_*`` scenarios)."""
 
@@ -321,6 +375,7 @@ class EnvConfig:
     traffic: RandomTrafficConfig | None = field(default_factory=RandomTrafficConfig)
     """Random TVs drawn at each reset; null for the fixed scenarios."""
     tv_model: TVModelConfig = field(default_factory=TVModelConfig)
+    tv_behaviour: TVBehaviourConfig = field(default_factory=TVBehaviourConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     render: RenderConfig = field(default_factory=RenderConfig)

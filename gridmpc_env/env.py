@@ -60,6 +60,12 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": self.config.policy_frequency}
         self.geometry = RoadGeometry(self.config.road)
         self.tv_dynamics = TVDynamics.from_config(self.config.tv_model, self.config.dt)
+        """The modelled TV dynamics: what the planner and the observation's bounds assume."""
+        actual = self.config.tv_behaviour.actual_tv_model(self.config.tv_model)
+        self.actual_tv_dynamics = (
+            self.tv_dynamics if actual is self.config.tv_model else (TVDynamics.from_config(actual, self.config.dt))
+        )
+        """What the simulated TVs follow: the modelled dynamics unless the stress key scales them."""
         self.actions = ActionMapper(self.config.ego)
         self.observer = ObservationBuilder(self.config, self.geometry)
         self.action_space = ActionMapper.space()
@@ -105,7 +111,7 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         normalized = validate_action(action)
         self.ego.act(self.actions.to_physical(normalized))
         for tv in self.tvs:
-            tv.decide(self.time, self.np_random)
+            tv.decide(self.time, self.np_random, self.road.vehicles)
         dt_sub = 1.0 / self.config.simulation_frequency
         for _ in range(self.config.substeps):
             for vehicle in self.road.vehicles:
@@ -140,7 +146,9 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             maneuver = "lk" if tv.p_lk >= tv.p_lc else "lc"
         elif maneuver == "sampled":
             maneuver = "lc" if self.np_random.random() < tv.p_lc else "lk"
-        return TargetVehicle(self.road, self.geometry, tv, self.tv_dynamics, maneuver, index)
+        return TargetVehicle(
+            self.road, self.geometry, tv, self.actual_tv_dynamics, maneuver, index, self.config.tv_behaviour
+        )
 
     def _observe(self) -> dict[str, np.ndarray]:
         self._measured = self.observer.measure(self.tvs, self.np_random)

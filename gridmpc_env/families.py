@@ -12,13 +12,14 @@ scenario ``family:<name>``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from gridmpc_env._validation import build, check, check_interval
+from gridmpc_env._validation import as_dict, build, check, check_interval
+from gridmpc_env.config import TVBehaviourConfig
 from gridmpc_env.scenarios import load_scenario, read_yaml, resolve_config
 
 FAMILY_PREFIX = "family:"
@@ -52,6 +53,10 @@ class ScenarioFamily:
     """Told LC probability of each TV; its actual maneuver is drawn from it [-]."""
     s_ahead: tuple[float, float] = (25.0, 150.0)
     """Initial distance of the TVs ahead of the EV [m]."""
+    tv_behaviour: TVBehaviourConfig = field(default_factory=TVBehaviourConfig)
+    """How the TVs really drive (responsible or not, assumption stress), for every draw."""
+    observation_noise: bool = False
+    """Measure the TVs with the bounded noise of ``tv_model`` (eq. 3.15)."""
 
     def __post_init__(self) -> None:
         check(self.duration > 0, "duration", f"must be > 0 s, got {self.duration}")
@@ -82,12 +87,16 @@ class ScenarioFamily:
         ev_lane = int(rng.integers(lanes))
         lane_width = float(load_scenario(self.base)["road"]["lane_width"])
         count = int(rng.integers(self.tvs[0], self.tvs[1] + 1))
-        return {
+        overrides: dict[str, Any] = {
             "duration": self.duration,
             "road": road,
             "ego": {"model": model, "d": (ev_lane + 0.5) * lane_width},
             "traffic": {"count": [count, count], "p_lc": list(self.p_lc), "s_ahead": list(self.s_ahead)},
+            "tv_behaviour": as_dict(self.tv_behaviour),
         }
+        if self.observation_noise:
+            overrides["tv_model"] = {"observation_noise": True}
+        return overrides
 
     @staticmethod
     def describe(overrides: dict[str, Any]) -> dict[str, Any]:

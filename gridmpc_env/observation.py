@@ -19,6 +19,25 @@ TV_FEATURES = ("presence", "s", "v_s", "d", "v_d", "length", "width", "p_lk", "p
 the centre d of the lane the LC maneuver leads to [m] (the maneuver set the EV is told)."""
 
 
+def validate_observation(obs: object, space: spaces.Dict, keys: Sequence[str] = ("ego", "tvs", "occupancy")) -> None:
+    """Raise a ValueError naming the key if ``obs`` lacks one of ``keys``, has the wrong shape
+    there, or holds NaN / inf: what an agent checks before it acts on an observation."""
+    if not isinstance(obs, dict):
+        raise ValueError(f"observation must be a dict with keys {list(keys)}, got {type(obs).__name__}")
+    for key in keys:
+        if key not in obs:
+            raise ValueError(f"observation lacks '{key}' (expected keys {sorted(space.spaces)})")
+        shape = space[key].shape
+        try:
+            value = np.asarray(obs[key], dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"observation['{key}'] is not numeric: {type(obs[key]).__name__}") from None
+        if value.shape != shape:
+            raise ValueError(f"observation['{key}'] has shape {value.shape}, expected {shape}")
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"observation['{key}'] holds NaN or inf")
+
+
 class ObservationBuilder:
     """Builds the observation space and observations of one env configuration."""
 
@@ -30,7 +49,10 @@ class ObservationBuilder:
         self.grid_shape = window_shape(self.grid, geometry.width)
         obs_std = np.array(config.tv_model.observation_noise_std) if config.tv_model.observation_noise else np.zeros(4)
         self.obs_noise_std = obs_std
-        self.obs_noise_bound = config.tv_model.noise_truncation * obs_std
+        """The modelled measurement noise std (the occupancy channel's blur)."""
+        self.draw_std = obs_std * config.tv_behaviour.observation_violation
+        """The std the measurement noise is drawn with (beyond the model under stress)."""
+        self.draw_bound = config.tv_model.noise_truncation * self.draw_std
 
     def space(self) -> spaces.Dict:
         span = self.geometry.length + self.grid.range_front + self.grid.range_back
@@ -52,13 +74,14 @@ class ObservationBuilder:
     def measure(self, tvs: Sequence[TargetVehicle], rng: np.random.Generator) -> np.ndarray:
         """Observed TV states [s, v_s, d, v_d], shape (n, 4), with bounded noise if enabled (eq. 3.15)."""
         states = np.array([tv.state for tv in tvs]).reshape(len(tvs), 4)
-        if not self.obs_noise_std.any():
+        std, bound = self.draw_std, self.draw_bound
+        if not std.any():
             return states
-        noise = rng.standard_normal(states.shape) * self.obs_noise_std
-        bad = np.abs(noise) > self.obs_noise_bound
+        noise = rng.standard_normal(states.shape) * std
+        bad = np.abs(noise) > bound
         while bad.any():  # truncate by redrawing, like the process noise
-            noise[bad] = (rng.standard_normal(states.shape) * self.obs_noise_std)[bad]
-            bad = np.abs(noise) > self.obs_noise_bound
+            noise[bad] = (rng.standard_normal(states.shape) * std)[bad]
+            bad = np.abs(noise) > bound
         return states + noise
 
     def in_range(self, ego: RoadFrameVehicle, measured: np.ndarray) -> np.ndarray:

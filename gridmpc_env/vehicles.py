@@ -6,11 +6,14 @@ world frame after every sub-step, so highway-env draws it and checks its rectang
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
-from gridmpc_env.config import EgoConfig, TVConfig, lc_target_lane
+from gridmpc_env import tv_rules
+from gridmpc_env.config import EgoConfig, TVBehaviourConfig, TVConfig, lc_target_lane
 from gridmpc_env.ev_models import bicycle_step, point_mass_step, slip_angle, speed_limited_accel
 from gridmpc_env.road import RoadGeometry
 from gridmpc_env.tv_model import TVDynamics
@@ -163,6 +166,7 @@ class TargetVehicle(RoadFrameVehicle):
         dynamics: TVDynamics,
         actual_maneuver: str,
         index: int,
+        behaviour: TVBehaviourConfig | None = None,
     ) -> None:
         super().__init__(road, geometry, config.length, config.width)
         self.config = config
@@ -176,6 +180,9 @@ class TargetVehicle(RoadFrameVehicle):
         self.reference_speed = config.speed if config.reference_speed is None else config.reference_speed
         self.target_speed = self.reference_speed  # what highway-env's IDM / MOBIL assume of other vehicles
         self.accel = np.zeros(2)
+        self.behaviour = behaviour if behaviour is not None else TVBehaviourConfig()
+        self.lc_committed = False
+        """Responsible TVs: whether the lane change has passed the gap check and begun."""
         self.color = TV_COLORS[index % len(TV_COLORS)]
         self.sync_world()
 
@@ -191,18 +198,43 @@ class TargetVehicle(RoadFrameVehicle):
         return float(self.state[1]), float(self.state[3])
 
     def maneuver_at(self, time: float) -> str:
-        """Maneuver driven at ``time`` [s]: LK until maneuver_start, then the actual one."""
-        return self.actual_maneuver if time >= self.config.maneuver_start else "lk"
+        """Maneuver driven at ``time`` [s]: LK until maneuver_start, then the actual one (a
+        responsible TV's lane change only once its gap check has passed)."""
+        if time < self.config.maneuver_start or (self.behaviour.responsible and not self.lc_committed):
+            return "lk"
+        return self.actual_maneuver
 
     def reference(self, maneuver: str) -> np.ndarray:
         """xi_ref of a maneuver: target lane centre and reference speed (s is not tracked)."""
         lane = self.lc_lane if maneuver == "lc" else self.start_lane
         return np.array([self.state[0], self.reference_speed, float(self.geometry.lane_centre(lane)), 0.0])
 
-    def decide(self, time: float, rng: np.random.Generator) -> None:
-        """Draw the noise and fix the acceleration for the coming sampling period."""
+    def decide(self, time: float, rng: np.random.Generator, others: Sequence[RoadFrameVehicle] = ()) -> None:
+        """Draw the noise and fix the acceleration for the coming sampling period.
+
+        ``others``: every vehicle on the road, for the responsible-driver rules (``tv_rules``).
+        """
+        rules = self.behaviour
+        lane = self._lane_band(self.lc_lane)
+        if rules.responsible and not self.lc_committed and self.actual_maneuver == "lc":
+            due = time >= self.config.maneuver_start
+            self.lc_committed = due and tv_rules.lane_change_is_safe(self, others, lane, rules)
+        maneuver = self.maneuver_at(time)
         noise = self.dynamics.sample_noise(rng)
-        self.accel = self.dynamics.control(self.state, self.reference(self.maneuver_at(time)), noise)
+        self.accel = self.dynamics.control(self.state, self.reference(maneuver), noise)
+        if rules.responsible:
+            # Follow whatever is ahead in the TV's own body band, and in the target lane
+            # once the lane change has begun (IDM, braking within the model's bounds).
+            low, high = self.d - self.WIDTH / 2, self.d + self.WIDTH / 2
+            if maneuver == "lc":
+                low, high = min(low, lane[0]), max(high, lane[1])
+            cap = tv_rules.following_cap(self, others, (low, high), rules)
+            lower, _ = self.dynamics.input_bounds(self.state)
+            self.accel[0] = max(min(self.accel[0], cap), lower[0])
+
+    def _lane_band(self, lane: int) -> tuple[float, float]:
+        centre, half = float(self.geometry.lane_centre(lane)), self.geometry.lane_width / 2
+        return centre - half, centre + half
 
     def act(self, action: np.ndarray | dict | str | None = None) -> None:
         """TVs drive themselves; highway-env's ``Road.act`` calls this with no action."""

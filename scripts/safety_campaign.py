@@ -5,7 +5,7 @@ Per agent and per road kind (straight / curved), lane count and EV model: episod
 collisions, road departures, near misses (min bumper gap below NEAR_GAP or min TTC
 below NEAR_TTC), episodes with failsafe activations, SMPC and FMPC feasibility, and
 recursive-feasibility invariant violations (SMPC + FMPC steps with no certified
-failsafe). Writes the runner's files plus ``campaign.md`` / ``campaign.json``.
+failsafe). Writes the runner's files plus ``campaign.md`` / ``.json`` / ``.png``.
 
 Usage: ``python scripts/safety_campaign.py [--episodes 1000] [--workers 2] --out results/safety``
 """
@@ -21,6 +21,7 @@ from typing import Any
 
 from agents import benchmark
 from agents.atomic import write_text_atomic
+from agents.bench_plots import save_figure
 
 NEAR_GAP = 2.0
 """Near miss: smallest bumper gap to a laterally overlapping TV below this [m]."""
@@ -81,6 +82,56 @@ def report(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
     return legend + "\n\n" + "\n".join(lines) + "\n", table
 
 
+def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
+    """Collision rate (95 % Wilson) per part of the family, and the distributions of the
+    per-episode smallest bumper gap and TTC with the near-miss thresholds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    agents = sorted({r["agent"] for r in ok})
+    groups = sorted({group_of(r) for r in ok})
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.4), gridspec_kw={"width_ratios": [2.2, 1, 1]})
+    width = 0.8 / max(len(agents), 1)
+    for j, agent in enumerate(agents):
+        rates, lows, highs = [], [], []
+        for group in groups:
+            mine = [r for r in ok if r["agent"] == agent and group_of(r) == group]
+            rate = sum(_num(r, "collision") > 0 for r in mine) / max(len(mine), 1)
+            low, high = benchmark.wilson_interval(rate, max(len(mine), 1))
+            rates, lows, highs = [*rates, rate], [*lows, rate - low], [*highs, high - rate]
+        x = np.arange(len(groups)) + (j - (len(agents) - 1) / 2) * width
+        axes[0].bar(x, rates, width, yerr=[lows, highs], capsize=2, label=agent)
+        for key, ax, limit in (("min_gap", axes[1], NEAR_GAP), ("min_ttc", axes[2], NEAR_TTC)):
+            values = np.sort([_num(r, key) for r in ok if r["agent"] == agent and math.isfinite(_num(r, key))])
+            if values.size:
+                ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", label=agent)
+            ax.axvline(limit, color="grey", ls=":", lw=1)
+    axes[0].set_xticks(np.arange(len(groups)), groups, rotation=60, ha="right", fontsize=7)
+    axes[0].set(ylabel="collision rate [-] (95 % Wilson)", title="collisions per part of the family")
+    axes[1].set(
+        xscale="symlog",
+        xlabel="smallest bumper gap in the episode [m]",
+        ylabel="share of episodes",
+        title=f"near misses: gap < {NEAR_GAP} m",
+    )
+    axes[2].set(
+        xscale="log",
+        xlabel="smallest TTC in the episode [s]",
+        ylabel="share of episodes",
+        title=f"near misses: TTC < {NEAR_TTC} s",
+    )
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, help="episodes per agent (the suite's 1000 by default)")
@@ -93,9 +144,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if code != 0:
         return code
     out = Path(args.out)
-    text, table = report(benchmark.read_rows(out / "episodes.csv"))
+    rows = benchmark.read_rows(out / "episodes.csv")
+    text, table = report(rows)
     write_text_atomic(out / "campaign.md", text)
     write_text_atomic(out / "campaign.json", json.dumps(table, indent=2))
+    episodes = max(t["all"]["episodes"] for t in table.values())
+    plot(rows, out / "campaign.png", f"Safety campaign: suite '{args.suite}', {episodes} episodes per agent")
     print(text)
     return 0
 

@@ -6,6 +6,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -54,3 +56,24 @@ def test_soak_records_memory_and_step_times(tmp_path: Path) -> None:
     assert result["episodes"] == 2 and len(result["step_ms"]) == 220  # thesis_linear_lk: 150 steps, then a reset
     assert [a for a, _ in result["rss_samples"]] == [0, 50, 100, 150, 200] and result["rss_end_mb"] > 50
     assert (tmp_path / "soak.png").stat().st_size > 20_000
+
+
+def test_assumption_stress_writes_table_and_plot(tmp_path: Path) -> None:
+    stress = _script("assumption_stress")
+    family = tmp_path / "short.yaml"
+    family.write_text("duration: 4.0\ntvs: [2, 3]\ntv_behaviour:\n  responsible: true\n")
+    argv = ["--family", str(family), "--episodes", "1", "--factors", "1,3", "--workers", "1", "--out", str(tmp_path)]
+    assert stress.main(argv) == 0
+    table = json.loads((tmp_path / "stress.json").read_text())
+    assert set(table) == {"tv", "measurement"} and set(table["tv"]) == {"smpc", "smpc_fmpc"}
+    assert [p["factor"] for p in table["measurement"]["smpc_fmpc"]] == [1.0, 3.0]
+    assert (tmp_path / "stress.png").stat().st_size > 20_000
+
+
+def test_assumption_stress_refuses_factors_below_one(tmp_path: Path, capsys) -> None:
+    stress = _script("assumption_stress")
+    with pytest.raises(SystemExit) as stop:
+        stress.main(["--factors", "0.5,2", "--out", str(tmp_path)])
+    assert stop.value.code == 2
+    assert "every factor >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "stress.csv").exists()

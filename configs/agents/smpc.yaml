@@ -25,4 +25,4 @@ solver:
   polish: true
   constraint_tolerance: 1.0e-3   # [m], [m/s]
   sqp_iterations: 3
-terminal_brake: 4.0       # terminal control law's deceleration [m/s^2]
+terminal_brake: 6.0       # terminal control law's largest deceleration (> the TVs' braking) [m/s^2]

@@ -23,3 +23,5 @@ traffic:
   p_lc: [0.0, 0.4]        # told LC probability
   maneuver_start: [0.0, 10.0]  # [s]
   min_gap: 15.0           # bumper gap at reset [m]
+tv_behaviour:
+  responsible: true       # IDM following and MOBIL's gap check (gridmpc_env/tv_rules.py)

@@ -93,9 +93,13 @@ def test_a_crashing_episode_is_recorded_not_dropped(tmp_path: Path, monkeypatch)
 def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys, argv, message) -> None:
     base = {"--scenarios": "thesis_linear_lk", "--agents": "idm", "--episodes": "1", "--out": str(tmp_path)}
     base.update(dict(zip(argv[::2], argv[1::2], strict=True)))
+    previous = tmp_path / "episodes.csv"
+    previous.write_text("scenario,agent\nkept,kept\n")  # an earlier run's results
     code = benchmark.main([x for kv in base.items() for x in kv])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert previous.read_text() == "scenario,agent\nkept,kept\n"  # bad input writes nothing
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["episodes.csv"]
 
 
 def test_suite_file_and_overrides(tmp_path: Path) -> None:

@@ -45,14 +45,16 @@ def test_campaign_100_episodes(tmp_path: Path, capsys) -> None:
     assert any(float(r["tv_lane_changes"]) > 0 for r in combined)
 
 
-@pytest.mark.xfail(strict=True, reason="open (issue 6): the terminal law keeps the EV alongside a TV that then cuts in")
 @pytest.mark.parametrize("seed", (128, 155, 227, 266, 463))
-def test_safety_family_known_collisions(seed: int) -> None:
-    """The five SMPC + FMPC collisions of the 1000-episode safety campaign. All happen on
-    the terminal law after the stored failsafe ran out: a TV beside or just behind the EV
-    changes into its lane. strict: the day a fix makes one pass, this test says so."""
+def test_regression_safety_family_cut_ins_beside_and_behind(seed: int) -> None:
+    """The five SMPC + FMPC collisions of the first 1000-episode safety campaign, when the
+    TVs ignored the EV: a TV beside or just behind it changed into its lane (155, 227, 463
+    alongside with 2-4 m of body overlap; 128 and 266 faster, from 6 m and 1.4 m behind).
+    The safe set (3.3) assumes the vehicles behind and beside do not do that; the family's
+    TVs now honour it (IDM following, MOBIL's gap check: ``tv_behaviour.responsible``)."""
     from gridmpc_env.families import load_family
 
     family = load_family("safety")
+    assert family.tv_behaviour.responsible
     log = run_episode(family.base, "smpc_fmpc", seed, env_config=family.sample(seed))
-    assert not log.crashed
+    assert not log.crashed and not log.offroad

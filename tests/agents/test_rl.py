@@ -52,6 +52,26 @@ def test_sb3_agent_drives_and_is_deterministic(tiny_model: Path) -> None:
     obs, *_ = env.step(first)
 
 
+@pytest.mark.parametrize(
+    ("corrupt", "message"),
+    [
+        (lambda o: o.pop("tvs"), "observation lacks 'tvs'"),
+        (lambda o: o.__setitem__("tvs", o["tvs"][:2]), r"observation\['tvs'\] has shape \(2, 10\)"),
+        (lambda o: o["ego"].__setitem__(2, np.nan), r"observation\['ego'\] holds NaN or inf"),
+        (lambda o: o["occupancy"].__setitem__((0, 0), np.inf), r"observation\['occupancy'\] holds NaN or inf"),
+    ],
+)
+def test_agents_refuse_bad_observations(tiny_model: Path, corrupt, message: str) -> None:
+    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
+    obs, _ = env.reset(seed=0)
+    corrupt(obs)
+    for name in (f"sb3:{tiny_model}", "smpc_fmpc"):
+        if name == "smpc_fmpc" and "occupancy" in message:
+            continue  # the planner does not read the occupancy channel
+        with pytest.raises(ValueError, match=message):
+            make_agent(name, env).predict(obs)
+
+
 def test_mismatched_and_broken_models_are_refused(tiny_model: Path, tmp_path: Path) -> None:
     bicycle = gym.make("gridmpc-highway-v0", scenario="thesis_bicycle_lc")
     with pytest.raises(ModelError, match=r"another env interface .*ego_model: model 'point_mass' vs env 'bicycle'"):
