@@ -32,9 +32,11 @@ from agents.atomic import write_text_atomic
 from agents.episode import run_episode
 from agents.metrics import METRICS, episode_metrics
 from gridmpc_env import available_scenarios, load_scenario
-from gridmpc_env._validation import build, check
+from gridmpc_env._validation import ConfigError, build, check
 from gridmpc_env.families import ScenarioFamily, is_family, load_family
+from gridmpc_env.registration import make_env
 from gridmpc_env.scenarios import read_yaml, resolve_config
+from gridmpc_env.stock import STOCK_IDS, is_stock, parse_stock, stock_variant
 
 EXECUTORS = ("local", "ray")
 BINARY_METRICS = ("collision", "offroad")
@@ -124,6 +126,8 @@ def run_job(job: Job) -> dict[str, Any]:
             family = load_family(job.scenario)
             scenario, overrides = family.base, family.sample(job.seed)
             row.update(ScenarioFamily.describe(overrides))
+        elif is_stock(job.scenario):
+            row.update(stock_variant(job.scenario))
         else:
             row.update(_variant(load_scenario(job.scenario)))
         log = run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides)
@@ -350,8 +354,17 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
         if is_family(scenario):
             load_family(scenario)  # raises naming the family or the bad key
             continue
+        if is_stock(scenario):
+            try:
+                parse_stock(scenario)
+            except ConfigError as err:
+                raise UserError(str(err)) from None
+            continue
         if scenario not in available_scenarios() and not Path(scenario).is_file():
-            raise UserError(f"unknown scenario '{scenario}' (available: {', '.join(available_scenarios())})")
+            raise UserError(
+                f"unknown scenario '{scenario}' (available: {', '.join(available_scenarios())}, or a stock "
+                f"highway-env id: {', '.join(STOCK_IDS)})"
+            )
         load_scenario(scenario)  # validates a YAML path's content
     _check_models(scenarios, agents)
     out = Path(args.out)
@@ -376,8 +389,6 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
     learned = [a for a in agents if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
     if not learned:
         return
-    import gymnasium as gym
-
     from agents.rl import ModelError, SB3Agent, baseline_path
 
     for scenario in scenarios:
@@ -386,7 +397,7 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
                 f"agent '{learned[0]}' cannot drive '{scenario}': a family varies the env interface "
                 "(lanes, EV model) between episodes, and a trained policy fits one"
             )
-        env = gym.make("gridmpc-highway-v0", scenario=scenario)
+        env = make_env(scenario)
         for agent in learned:
             given = agent[len(SB3_PREFIX) :]
             path = Path(given).expanduser() if agent.startswith(SB3_PREFIX) else baseline_path(agent, env)

@@ -7,11 +7,11 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from agents import make_agent
 from gridmpc_env.env import unwrap
+from gridmpc_env.registration import make_env
 
 
 @dataclass
@@ -57,7 +57,7 @@ def run_episode(
     keep_grids: bool = False,
 ) -> EpisodeLog:  # fmt: skip
     """Drive ``scenario`` with ``agent_name`` to the end and log every step."""
-    env = gym.make("gridmpc-highway-v0", scenario=scenario, config=env_config or {})
+    env = make_env(scenario, env_config)
     base = unwrap(env)
     agent = make_agent(agent_name, env, agent_config)
     obs, info = env.reset(seed=seed)

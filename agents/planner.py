@@ -118,6 +118,8 @@ class GridMPCAgent:
         t_start = time.perf_counter()
         x0 = self.model.state_from_obs(obs["ego"])
         tvs = obs["tvs"]
+        if self.steps == 0 and self.env.config.ego.reference_lane is None:
+            self.lane_policy.reset(self.env.geometry.lane_index(float(x0[2])))  # wherever the episode put the EV
         lane = self.lane_policy.update(float(x0[0]), tvs)
         d_ref = float(self.env.geometry.lane_centre(lane))
         v_ref = self.env.config.ego.reference_speed
@@ -318,17 +320,22 @@ class GridMPCAgent:
 
         The terminal speed bound is the TV's speed now (thesis 3.3), but by the horizon's
         end the TV may be slower by its braking bound b_TV times the horizon. From there the
-        terminal law (braking b_EV > b_TV) catches up with the TV's speed while the gap
-        shrinks by at most dv^2 / (2 (b_EV - b_TV)): the classic safe-distance argument.
+        terminal law (braking b_EV) brakes to the TV's speed while the gap shrinks by at
+        most dv^2 / (2 (b_EV - b_TV)), or by the difference of the stopping distances if
+        the TV stops first: the classic safe-distance argument.
         """
         b_tv = -float(self.env.tv_dynamics.u_min[0])  # total acceleration bound, noise included
         b_ev = min(self.settings.terminal_brake, -float(self.model.u_min[0]))
         steps = self.settings.horizon_fmpc + (0 if s_now is None else 1)  # an FMPC from x_1 ends one step later
-        v_tv = np.maximum(tvs[:, _TV["v_s"]], 0.0)
-        slowdown = np.minimum(v_tv, b_tv * steps * self.dt)
-        if b_ev <= b_tv:
-            return np.where(slowdown > 0, np.inf, 0.0)
-        return slowdown**2 / (2.0 * (b_ev - b_tv))
+        v_ev = np.maximum(tvs[:, _TV["v_s"]], 0.0)  # the terminal speed bound
+        v_tv = np.maximum(v_ev - b_tv * steps * self.dt, 0.0)  # the TV's slowest speed then
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # Both brake from there: the gap shrinks until the speeds meet, at t* = dv / (b_EV - b_TV),
+            # or, if the TV stops first, until the EV stops (the difference of the stopping distances).
+            meet = (v_ev - v_tv) / (b_ev - b_tv) if b_ev > b_tv else np.full_like(v_ev, np.inf)
+            to_meet = (v_ev - v_tv) ** 2 / (2.0 * (b_ev - b_tv)) if b_ev > b_tv else np.full_like(v_ev, np.inf)
+            to_stop = v_ev**2 / (2.0 * b_ev) - v_tv**2 / (2.0 * b_tv) if b_tv > 0 else np.zeros_like(v_ev)
+        return np.where(meet * b_tv <= v_tv, to_meet, np.maximum(to_stop, 0.0))
 
     def _reachable_s(self, x, n: int) -> tuple[float, float]:
         """Smallest and largest s the EV can reach in n steps (full braking / acceleration)."""

@@ -183,7 +183,7 @@ class MPCQP:
         up[self.row_input : self.row_region] = bounds_u[1].ravel()
         lo[self.row_region :] = -np.inf
         up[self.row_region :] = region_b.ravel()
-        if np.any(lo > up):  # e.g. a terminal set that is empty: infeasible without a solve
+        if np.any(lo > up) or np.any(up == -np.inf) or np.any(lo == np.inf):  # an empty set: infeasible, no solve
             nan = np.full(self.n_z, np.nan)
             return QPResult(nan[: self.n_x].reshape(n, NX), nan[self.n_x :].reshape(n, NU), "empty bounds", False, 0)
         q = -self.p_diag[: self.n_x] * x_ref.ravel()

@@ -91,8 +91,15 @@ def models_dir() -> Path:
 
 
 def baseline_path(algo: str, env: gym.Env) -> Path:
-    """The committed baseline of ``algo`` for this env's EV model."""
-    return models_dir() / f"{algo}_{unwrap(env).config.ego.model}.zip"
+    """The committed baseline of ``algo`` for this env: ``<algo>_<EV model>.zip`` for ours,
+    ``<algo>_stock_<n>lanes.zip`` for highway-env's stock traffic (lanes are part of the
+    interface a policy is trained for)."""
+    from gridmpc_env.stock import StockHighwayEnv
+
+    base = unwrap(env)
+    if isinstance(base, StockHighwayEnv):
+        return models_dir() / f"{algo}_stock_{base.lanes}lanes.zip"
+    return models_dir() / f"{algo}_{base.config.ego.model}.zip"
 
 
 def read_manifest(model_path: Path) -> dict[str, Any]:

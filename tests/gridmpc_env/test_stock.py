@@ -1,0 +1,139 @@
+"""The stock highway-env adapter (issue 7): frames, observation, estimator, actions, runner."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agents import benchmark
+from agents.ev_model import make_model
+from gridmpc_env import make_env
+from gridmpc_env._validation import ConfigError
+from gridmpc_env.env import unwrap
+from gridmpc_env.observation import TV_FEATURES, validate_observation
+from gridmpc_env.stock import (
+    LANE_WIDTH,
+    EstimatorSettings,
+    ManeuverEstimator,
+    StockHighwayEnv,
+    parse_stock,
+    to_highway_frame,
+    to_road_frame,
+)
+
+FAST = "highway-fast-v0:lanes_count=3:vehicles_count=8"
+COL = {name: i for i, name in enumerate(TV_FEATURES)}
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    x=st.floats(0.0, 1e4), y=st.floats(-2.0, 14.0), heading=st.floats(-1.0, 1.0), lanes=st.integers(1, 6)
+)  # fmt: skip
+def test_frame_conversion_round_trips(x: float, y: float, heading: float, lanes: int) -> None:
+    back = to_highway_frame(*to_road_frame(x, y, heading, lanes), lanes)
+    np.testing.assert_allclose(back, (x, y, heading), atol=1e-9)
+
+
+@pytest.mark.parametrize("lanes", [2, 3, 4])
+def test_a_vehicle_on_highway_lane_k_is_at_our_lane_centre(lanes: int) -> None:
+    env = make_env(f"highway-fast-v0:lanes_count={lanes}:vehicles_count={lanes}")
+    base = unwrap(env)
+    env.reset(seed=0)
+    ego = base.ego
+    for k, vehicle in enumerate(base.tvs):  # put TV k on highway-env lane k, 20 m ahead per lane
+        vehicle.position = np.array([ego.position[0] + 20.0 * (k + 1), LANE_WIDTH * k])
+        vehicle.heading = 0.0
+    obs = base._observe()
+    rows = obs["tvs"][obs["tvs"][:, COL["presence"]] > 0]
+    by_s = rows[np.argsort(rows[:, COL["s"]])]
+    expected = [
+        (lanes - 1 - k) * LANE_WIDTH + LANE_WIDTH / 2 for k in range(lanes)
+    ]  # lane 0 of highway-env is our leftmost
+    np.testing.assert_allclose(by_s[:, COL["d"]], expected, atol=1e-6)
+    assert obs["ego"][1] == pytest.approx(to_road_frame(*ego.position, ego.heading, lanes)[1])
+
+
+def test_the_adapters_observation_passes_our_envs_checks() -> None:
+    env = make_env(FAST)
+    obs, info = env.reset(seed=3)
+    for _ in range(15):
+        assert env.observation_space.contains(obs)
+        validate_observation(obs, env.observation_space)
+        present = obs["tvs"][:, COL["presence"]] > 0
+        assert present.any()
+        rows = obs["tvs"][present]
+        np.testing.assert_allclose(rows[:, COL["p_lk"]] + rows[:, COL["p_lc"]], 1.0, atol=1e-6)
+        lane_of = np.clip(np.floor(rows[:, COL["d"]] / LANE_WIDTH), 0, 2)
+        target = np.floor(rows[:, COL["lc_d"]] / LANE_WIDTH)
+        assert np.all(np.abs(target - lane_of) <= 1)  # the LC target is an adjacent lane (or none)
+        obs, _, terminated, truncated, info = env.step(np.zeros(2))
+        assert set(info) >= {"time", "crashed", "offroad", "tv_true_states", "ego_state"}
+        if terminated or truncated:
+            break
+
+
+def test_the_estimator_reads_lane_changes_from_lateral_motion() -> None:
+    settings_ = EstimatorSettings()
+    estimator = ManeuverEstimator(settings_, lanes=3, lane_width=4.0)
+    assert estimator.update(0, 6.0, 0.0) == (1 - settings_.prior, settings_.prior, 2)  # still: prior, to the left
+    assert estimator.update(1, 10.0, 0.0)[2] == 1  # the leftmost lane: to the right
+    for _ in range(3):
+        p_lk, p_lc, lane = estimator.update(2, 6.5, 4.0)
+    assert p_lk == pytest.approx(1 - p_lc)  # drifting left at 4 m/s
+    assert lane == 2 and p_lc == pytest.approx(settings_.max_p_lc)
+    for _ in range(3):
+        _, p_lc, lane = estimator.update(3, 5.8, -0.2)  # slowly right: projected 0.4 m from the centre
+    assert p_lc == settings_.prior
+
+
+def test_our_steering_left_moves_the_highway_ego_left_as_our_bicycle_predicts() -> None:
+    env = make_env(FAST)
+    base = unwrap(env)
+    obs, _ = env.reset(seed=0)
+    model = make_model(base, 0.1)
+    x = model.state_from_obs(obs["ego"])
+    u = np.array([1.0, 0.02])  # accelerate and steer left (positive in our frame)
+    for _ in range(5):
+        obs, *_ = env.step(base.actions.to_normalized(u))
+        x = model.step(x, u)
+    measured = model.state_from_obs(obs["ego"])
+    assert measured[2] > base.geometry.lane_centre(base.geometry.lane_index(float(x[2]))) - 2.0
+    # Assumption 4: the planner's bicycle is highway-env's kinematic Vehicle, integrated at 15 Hz.
+    np.testing.assert_allclose(measured, x, atol=0.05)
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("merge-v0", "unknown stock env 'merge-v0'"),
+        ("highway-v0:lanes=3", "bad override 'lanes=3'"),
+        ("highway-v0:lanes_count=three", "lanes_count must be a number"),
+        ("highway-v0:vehicles_density=-1", "must be a finite number >= 0"),
+    ],
+)
+def test_bad_stock_names_are_refused(name: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        parse_stock(name)
+
+
+def test_bad_adapter_settings_are_refused() -> None:
+    with pytest.raises(ConfigError, match="unknown stock adapter key"):
+        StockHighwayEnv("highway-fast-v0", settings={"hihgway": {}})
+    with pytest.raises(ConfigError, match="acceleration_range"):
+        StockHighwayEnv("highway-fast-v0", settings={"highway": {"action": {"acceleration_range": [-5, 5]}}})
+    with pytest.raises(ConfigError, match="tv_model"):
+        StockHighwayEnv("highway-fast-v0", settings={"env": {"tv_model": {"accel": [1.0, 2.0]}}})
+
+
+def test_the_runner_drives_stock_scenarios(tmp_path: Path) -> None:
+    argv = ["--scenarios", f"{FAST},highway-fast-v0:lanes_count=2:vehicles_count=4", "--agents", "idm,smpc_fmpc",
+            "--episodes", "1", "--out", str(tmp_path), "--no-plots", "--workers", "1"]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    rows = benchmark.read_rows(tmp_path / "episodes.csv")
+    assert {r["status"] for r in rows} == {"ok"} and len(rows) == 4
+    assert {r["lanes"] for r in rows} == {"3", "2"} and {r["ego_model"] for r in rows} == {"bicycle"}
+    assert all(float(r["mean_speed"]) > 10 for r in rows)
