@@ -109,7 +109,9 @@ def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
             ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt="o", color=color, capsize=2, label=agent)
             ax.annotate(agent, (c, v), textcoords="offset points", xytext=(5, 4), fontsize=7, color=color)
         n = max(summary[k]["episodes"] for k in summary if k.startswith(f"{scenario}/"))
-        ax.set(title=f"{scenario} ({n} episodes)", xlabel="collision rate [-]", ylabel="mean speed [m/s]")
+        # stock ids carry their overrides after colons: one per line keeps the titles apart
+        ax.set_title(f"{scenario.replace(':', chr(10))} ({n} episodes)", fontsize=9)
+        ax.set(xlabel="collision rate [-]", ylabel="mean speed [m/s]")
         ax.set_xlim(-0.03, max(ax.get_xlim()[1], 0.1))
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(scenarios) :]:

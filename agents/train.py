@@ -71,7 +71,7 @@ def evaluate(model: Any, env: gym.Env, episodes: int) -> dict[str, float]:
             action, _ = model.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
-            ep_speeds.append(float(env.unwrapped.ego.road_velocity()[0]))  # type: ignore[attr-defined]
+            ep_speeds.append(float(info["v_s"]))
             done = terminated or truncated
         returns.append(total)
         crashes += bool(info.get("crashed"))

@@ -189,6 +189,7 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return {
             "time": self.time,
             "speed": self.ego.speed,
+            "v_s": self.ego.road_velocity()[0],
             "crashed": self._crashed,
             "offroad": self._offroad,
             "ego_state": self.ego.state.copy(),

@@ -35,6 +35,7 @@ from gridmpc_env._validation import ConfigError, build, check, deep_merge
 from gridmpc_env.actions import validate_action
 from gridmpc_env.config import EnvConfig
 from gridmpc_env.env import GridMPCHighwayEnv
+from gridmpc_env.reward import reward_terms
 from gridmpc_env.scenarios import read_yaml
 
 STOCK_IDS = ("highway-v0", "highway-fast-v0")
@@ -318,9 +319,18 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         self._offroad = self._ego_offroad()
         obs = self._observe()
         info = self._info()
+        # Our env's reward (speed tracking, lane centre, effort, collision), so that a policy
+        # trained here pursues what our baselines do; highway-env's own one is in the info.
+        # (Its default rewards standing still with 73 % of the best return: PPO learns to stop.)
+        view = self._ego_view()
+        info["rewards"] = reward_terms(
+            self.config.reward, speed=float(self.ego.speed), reference_speed=self.config.ego.reference_speed,
+            lane_offset=view.d - float(self.geometry.lane_centre(self.geometry.lane_index(view.d))),
+            lane_width=self.geometry.lane_width, action=normalized, crashed=self._crashed, offroad=self._offroad,
+        )  # fmt: skip
         info["stock_reward"] = float(reward)
         terminated = self._crashed or self._offroad
-        return obs, float(reward), terminated, bool(truncated) and not terminated, info
+        return obs, float(sum(info["rewards"].values())), terminated, bool(truncated) and not terminated, info
 
     def render(self) -> np.ndarray | None:
         frame = self.stock.render()
@@ -362,6 +372,7 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         return {
             "time": self.time,
             "speed": float(self.ego.speed),
+            "v_s": ego.road_velocity()[0],
             "crashed": self._crashed,
             "offroad": self._offroad,
             "ego_state": np.array([ego.s, float(self.ego.speed), ego.d, ego.heading_error]),

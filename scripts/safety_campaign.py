@@ -112,6 +112,7 @@ def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
             ax.axvline(limit, color="grey", ls=":", lw=1)
     axes[0].set_xticks(np.arange(len(groups)), groups, rotation=60, ha="right", fontsize=7)
     axes[0].set(ylabel="collision rate [-] (95 % Wilson)", title="collisions per part of the family")
+    axes[1].set_xlim(left=0.0)  # contact (a gap <= 0) sits at 0
     axes[1].set(
         xscale="symlog",
         xlabel="smallest bumper gap in the episode [m]",

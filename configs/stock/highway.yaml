@@ -30,13 +30,14 @@ env:
     accel: [-6.0, 3.0]         # IDM output clipped to +-ACC_MAX = 6; IDM never exceeds COMFORT_ACC_MAX = 3
     lateral_speed: [-6.0, 6.0] # lateral controller: v_lat = -r / TAU_LATERAL (0.6 s), heading clipped to pi/4; 5.97 m/s measured
     # The controller changes lateral speed within one step (up to 26 m/s^2 at 5 Hz). A
-    # bound that covers that makes every TV reach the next lane within the horizon, so
-    # the EV could never drive beside one. This bound instead assumes what MOBIL
-    # guarantees: a TV starts a lane change only into a gap its new follower can keep
-    # braking at most 2 m/s^2 (LANE_CHANGE_MAX_BRAKING_IMPOSED), so a TV that has not
-    # begun to move does not enter the EV's lane beside it, and one that has is seen
-    # within a step. `lateral_accel: [-26, 26]` gives the strict worst case.
-    lateral_accel: [-1.0, 1.0]
+    # bound that covers that makes every TV in the next lane reach the EV's lane within
+    # the horizon, so the EV could never drive beside or near one. This bound instead
+    # says what MOBIL guarantees: a TV starts a lane change only into a gap its new
+    # follower can keep braking at most 2 m/s^2 (LANE_CHANGE_MAX_BRAKING_IMPOSED), so a
+    # TV that has not begun to move stays in its lane over the horizon (0.25 m/s^2 keeps
+    # its body inside: 0.85 m in 2.6 s), and one that has is seen within a step, at its
+    # lateral speed. `lateral_accel: [-26, 26]` gives the strict worst case.
+    lateral_accel: [-0.25, 0.25]
     speed_bounds: [0.0, 30.0]  # IDM's v0 is clipped to the lane's speed limit, 30 m/s
     noise_std: [0.3, 0.05]     # the POG's spread (IDM cars are deterministic) [m/s^2]
   observation:

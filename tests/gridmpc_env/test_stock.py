@@ -137,3 +137,15 @@ def test_the_runner_drives_stock_scenarios(tmp_path: Path) -> None:
     assert {r["status"] for r in rows} == {"ok"} and len(rows) == 4
     assert {r["lanes"] for r in rows} == {"3", "2"} and {r["ego_model"] for r in rows} == {"bicycle"}
     assert all(float(r["mean_speed"]) > 10 for r in rows)
+
+
+def test_the_adapter_pays_our_reward_and_keeps_highway_envs_in_the_info() -> None:
+    env = make_env(FAST)
+    base = unwrap(env)
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.zeros(2))
+    tracking = 1.0 - abs(float(base.ego.speed) - 30.0) / 30.0
+    assert info["rewards"]["speed"] == pytest.approx(base.config.reward.speed * tracking)
+    assert reward == pytest.approx(sum(info["rewards"].values()))
+    assert 0.0 <= info["stock_reward"] <= 1.0  # highway-env's normalized reward
+    assert info["v_s"] == pytest.approx(float(base.ego.speed), rel=1e-3)  # straight, no steering
