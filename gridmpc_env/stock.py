@@ -281,7 +281,7 @@ class StockHighwayEnv(GridMPCHighwayEnv):
 
     @ego.setter
     def ego(self, value: Any) -> None:
-        pass
+        pass  # as for road: the stock env owns its vehicles
 
     @property
     def tvs(self) -> list[Any]:
@@ -289,7 +289,7 @@ class StockHighwayEnv(GridMPCHighwayEnv):
 
     @tvs.setter
     def tvs(self, value: Any) -> None:
-        pass
+        pass  # as for road
 
     # --- gym API -----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
