@@ -45,13 +45,16 @@ def test_campaign_100_episodes(tmp_path: Path, capsys) -> None:
     assert any(float(r["tv_lane_changes"]) > 0 for r in combined)
 
 
-@pytest.mark.parametrize("seed", (128, 155, 227, 266, 463))
+@pytest.mark.parametrize("seed", (21, 128, 155, 227, 266, 463))
 def test_regression_safety_family_cut_ins_beside_and_behind(seed: int) -> None:
     """The five SMPC + FMPC collisions of the first 1000-episode safety campaign, when the
     TVs ignored the EV: a TV beside or just behind it changed into its lane (155, 227, 463
     alongside with 2-4 m of body overlap; 128 and 266 faster, from 6 m and 1.4 m behind).
     The safe set (3.3) assumes the vehicles behind and beside do not do that; the family's
-    TVs now honour it (IDM following, MOBIL's gap check: ``tv_behaviour.responsible``)."""
+    TVs now honour it (IDM following, MOBIL's gap check: ``tv_behaviour.responsible``).
+    Seed 21 collided once they did: a chain of TVs braking at their bound, which the
+    terminal speed bound alone (v_N <= v_TV now) does not cover; the terminal set now
+    keeps the stopping-distance gap, and holds in the lane the FMPC's solution ends in."""
     from gridmpc_env.families import load_family
 
     family = load_family("safety")
