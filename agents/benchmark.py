@@ -31,12 +31,12 @@ from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name
 from agents.atomic import write_text_atomic
 from agents.episode import run_episode
 from agents.metrics import METRICS, episode_metrics
-from gridmpc_env import available_scenarios, load_scenario
-from gridmpc_env._validation import ConfigError, build, check
+from gridmpc_env import load_scenario
+from gridmpc_env._validation import build, check
 from gridmpc_env.families import ScenarioFamily, is_family, load_family
-from gridmpc_env.registration import make_env
+from gridmpc_env.registration import check_scenario, make_env
 from gridmpc_env.scenarios import read_yaml, resolve_config
-from gridmpc_env.stock import STOCK_IDS, is_stock, parse_stock, stock_variant
+from gridmpc_env.stock import is_stock, stock_variant
 
 EXECUTORS = ("local", "ray")
 BINARY_METRICS = ("collision", "offroad")
@@ -168,6 +168,14 @@ def wilson_interval(rate: float, n: int, z: float = 1.959964) -> tuple[float, fl
     centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def collision_rate(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+    """``episodes``, ``collision_rate`` and its 95 % Wilson ``collision_low`` / ``_high`` over
+    metric rows (the fields the study scripts tabulate and ``collision_rate_errorbar`` draws)."""
+    rate = float(np.mean([float(r["collision"]) > 0 for r in rows]))
+    low, high = wilson_interval(rate, len(rows))
+    return {"episodes": len(rows), "collision_rate": rate, "collision_low": low, "collision_high": high}
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
@@ -354,18 +362,7 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
         if is_family(scenario):
             load_family(scenario)  # raises naming the family or the bad key
             continue
-        if is_stock(scenario):
-            try:
-                parse_stock(scenario)
-            except ConfigError as err:
-                raise UserError(str(err)) from None
-            continue
-        if scenario not in available_scenarios() and not Path(scenario).is_file():
-            raise UserError(
-                f"unknown scenario '{scenario}' (available: {', '.join(available_scenarios())}, or a stock "
-                f"highway-env id: {', '.join(STOCK_IDS)})"
-            )
-        load_scenario(scenario)  # validates a YAML path's content
+        check_scenario(scenario)  # a ConfigError (a ValueError: exit 2) names the problem
     _check_models(scenarios, agents)
     out = Path(args.out)
     try:

@@ -28,8 +28,6 @@ import gridmpc_env
 from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
 from agents.rl import ALGORITHMS, interface, interface_digest, manifest_path, versions
-from gridmpc_env import available_scenarios, load_scenario
-from gridmpc_env.stock import STOCK_IDS, is_stock, parse_stock
 from gridmpc_env.wrappers import RLObservation
 
 EVAL_SEED = 100_000
@@ -211,15 +209,7 @@ def _validate(args: argparse.Namespace) -> Path:
     for name in ("timesteps", "eval_freq", "eval_episodes", "threads"):
         if getattr(args, name) <= 0:
             raise UserError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
-    if is_stock(args.scenario):
-        parse_stock(args.scenario)  # a ConfigError names the bad part
-    elif args.scenario not in available_scenarios() and not Path(args.scenario).is_file():
-        raise UserError(
-            f"unknown scenario '{args.scenario}' (available: {', '.join(available_scenarios())}, "
-            f"or a stock highway-env id: {', '.join(STOCK_IDS)})"
-        )
-    else:
-        load_scenario(args.scenario)
+    gridmpc_env.check_scenario(args.scenario)  # a ConfigError names the problem
     out = Path(args.out)
     if out.suffix != ".zip":
         raise UserError(f"--out must end in .zip, got '{out}'")

@@ -6,7 +6,7 @@ Importing the package registers ``gridmpc-highway-v0`` with Gymnasium.
 from gridmpc_env.actions import ActionMapper
 from gridmpc_env.config import EnvConfig
 from gridmpc_env.observation import EGO_FEATURES, TV_FEATURES
-from gridmpc_env.registration import ENV_ID, STOCK_ENV_ID, make_env, register_envs
+from gridmpc_env.registration import ENV_ID, STOCK_ENV_ID, check_scenario, make_env, register_envs
 from gridmpc_env.scenarios import available_scenarios, load_scenario
 
 register_envs()
@@ -19,6 +19,7 @@ __all__ = [
     "ActionMapper",
     "EnvConfig",
     "available_scenarios",
+    "check_scenario",
     "load_scenario",
     "make_env",
     "register_envs",

@@ -62,9 +62,7 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.tv_dynamics = TVDynamics.from_config(self.config.tv_model, self.config.dt)
         """The modelled TV dynamics: what the planner and the observation's bounds assume."""
         actual = self.config.tv_behaviour.actual_tv_model(self.config.tv_model)
-        self.actual_tv_dynamics = (
-            self.tv_dynamics if actual is self.config.tv_model else (TVDynamics.from_config(actual, self.config.dt))
-        )
+        self.actual_tv_dynamics = TVDynamics.from_config(actual, self.config.dt)
         """What the simulated TVs follow: the modelled dynamics unless the stress key scales them."""
         self.actions = ActionMapper(self.config.ego)
         self.observer = ObservationBuilder(self.config, self.geometry)
@@ -168,17 +166,21 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 return True
         return False
 
+    def _ego_d(self) -> float:
+        """The EV's lateral position d in the road frame [m]."""
+        return self.ego.d
+
     def _ego_offroad(self) -> bool:
         corners_d = self.ego.corners()[:, 1]
         return bool(corners_d.min() < 0.0 or corners_d.max() > self.geometry.width)
 
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        lane = self.geometry.lane_index(self.ego.d)
+        d = self._ego_d()
         return reward_terms(
             self.config.reward,
             speed=self.ego.speed,
             reference_speed=self.config.ego.reference_speed,
-            lane_offset=self.ego.d - float(self.geometry.lane_centre(lane)),
+            lane_offset=d - float(self.geometry.lane_centre(self.geometry.lane_index(d))),
             lane_width=self.geometry.lane_width,
             action=action,
             crashed=self._crashed,

@@ -30,12 +30,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import load_env_creator
 
 from gridmpc_env._validation import ConfigError, build, check, deep_merge
 from gridmpc_env.actions import validate_action
 from gridmpc_env.config import EnvConfig
 from gridmpc_env.env import GridMPCHighwayEnv
-from gridmpc_env.reward import reward_terms
 from gridmpc_env.scenarios import read_yaml
 
 STOCK_IDS = ("highway-v0", "highway-fast-v0")
@@ -82,18 +82,10 @@ def stock_variant(name: str) -> dict[str, Any]:
     import highway_env  # noqa: F401
 
     env_id, overrides = parse_stock(name)
-    defaults = gym.spec(env_id).entry_point
-    config = _default_config(str(defaults))
-    config.update(overrides)
+    env_class: Any = load_env_creator(str(gym.spec(env_id).entry_point))  # highway-env's class
+    config = {**env_class.default_config(), **overrides}
     return {"lanes": int(config["lanes_count"]), "curvature": 0.0, "ego_model": "bicycle",
             "tvs": int(config["vehicles_count"])}  # fmt: skip
-
-
-def _default_config(entry_point: str) -> dict[str, Any]:
-    module, _, cls = entry_point.partition(":")
-    import importlib
-
-    return dict(getattr(importlib.import_module(module), cls).default_config())
 
 
 # --- frames -----------------------------------------------------------------------------
@@ -315,19 +307,14 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         stock_action = self.actions.to_normalized(np.array([physical[0], -physical[1]]))
         _, reward, _, truncated, _ = self.stock.step(stock_action.astype(np.float32))
         self.time += self.config.dt
+        obs = self._observe()
         self._crashed = bool(self.ego.crashed)
         self._offroad = self._ego_offroad()
-        obs = self._observe()
         info = self._info()
         # Our env's reward (speed tracking, lane centre, effort, collision), so that a policy
         # trained here pursues what our baselines do; highway-env's own one is in the info.
         # (Its default rewards standing still with 73 % of the best return: PPO learns to stop.)
-        view = self._ego_view()
-        info["rewards"] = reward_terms(
-            self.config.reward, speed=float(self.ego.speed), reference_speed=self.config.ego.reference_speed,
-            lane_offset=view.d - float(self.geometry.lane_centre(self.geometry.lane_index(view.d))),
-            lane_width=self.geometry.lane_width, action=normalized, crashed=self._crashed, offroad=self._offroad,
-        )  # fmt: skip
+        info["rewards"] = self._reward_terms(normalized)
         info["stock_reward"] = float(reward)
         terminated = self._crashed or self._offroad
         return obs, float(sum(info["rewards"].values())), terminated, bool(truncated) and not terminated, info
@@ -340,35 +327,37 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         self.stock.close()
 
     # --- observation -------------------------------------------------------------------------
-    def _ego_view(self) -> _View:
-        return _View(self.ego, self.lanes)
+    def _see_road(self) -> None:
+        """The road-frame views of the EV and of every TV (taken once per step, by _observe)."""
+        self._ego_seen = _View(self.ego, self.lanes)
+        self._tvs_seen = [_View(vehicle, self.lanes) for vehicle in self.tvs]
+
+    def _ego_d(self) -> float:
+        return self._ego_seen.d
 
     def _ego_offroad(self) -> bool:
-        view = self._ego_view()
+        view = self._ego_seen
         half = np.hypot(view.LENGTH, view.WIDTH) / 2 * abs(np.sin(view.heading_error)) + view.WIDTH / 2
         return bool(view.d - half < 0.0 or view.d + half > self.geometry.width)
 
     def _observe(self) -> dict[str, np.ndarray]:
-        ego = self._ego_view()
-        views = []
-        for key, vehicle in enumerate(self.tvs):  # every vehicle updates its track, seen or not
-            view = _View(vehicle, self.lanes)
+        """Observe the road as it is now; the views it takes serve the rest of the step."""
+        self._see_road()
+        ego, views = self._ego_seen, self._tvs_seen
+        for key, view in enumerate(views):  # every vehicle updates its track, seen or not
             p_lk, p_lc, view.lc_lane = self.estimator.update(key, view.d, view.road_velocity()[1])
             view.config = _TVStub(p_lk, p_lc)
-            views.append(view)
         states = np.array([v.state for v in views]).reshape(len(views), 4)
         seen = np.flatnonzero(self.observer.in_range(ego, states))  # type: ignore[arg-type]
         nearest = seen[np.argsort(np.abs(states[seen, 0] - ego.s), kind="stable")][: self.config.observation.max_tvs]
         for slot, i in enumerate(nearest):
             views[i].index = slot
-        chosen = [views[i] for i in nearest]
         self._measured = states[nearest]
-        obs, self.window = self.observer.observe(ego, chosen, self._measured)  # type: ignore[arg-type]
+        obs, self.window = self.observer.observe(ego, [views[i] for i in nearest], self._measured)  # type: ignore[arg-type]
         return obs
 
     def _info(self) -> dict[str, Any]:
-        ego = self._ego_view()
-        tvs = [_View(v, self.lanes) for v in self.tvs]
+        ego = self._ego_seen
         return {
             "time": self.time,
             "speed": float(self.ego.speed),
@@ -377,7 +366,7 @@ class StockHighwayEnv(GridMPCHighwayEnv):
             "offroad": self._offroad,
             "ego_state": np.array([ego.s, float(self.ego.speed), ego.d, ego.heading_error]),
             "tv_states": self._measured.copy(),
-            "tv_true_states": np.array([v.state for v in tvs]).reshape(len(tvs), 4),
+            "tv_true_states": np.array([v.state for v in self._tvs_seen]).reshape(len(self._tvs_seen), 4),
             "tv_maneuvers": [],
             "grid": self.window.as_info(),
         }

@@ -68,15 +68,21 @@ def nearest(
     return best, best_gap
 
 
+def _braking_behind(follower: RoadUser, leader: RoadUser | None, gap: float, rules: TVBehaviourConfig) -> float:
+    """IDM's acceleration cap of ``follower`` at bumper ``gap`` behind ``leader`` (inf if there
+    is no leader within LOOKAHEAD)."""
+    if leader is None or gap > LOOKAHEAD:
+        return np.inf
+    v = follower.road_velocity()[0]
+    return idm_interaction(v, gap, v - leader.road_velocity()[0], rules)
+
+
 def following_cap(
     me: RoadUser, others: Sequence[RoadUser], band: tuple[float, float], rules: TVBehaviourConfig
 ) -> float:
     """Largest acceleration IDM allows ``me`` behind the nearest vehicle ahead in ``band``."""
     leader, gap = nearest(me, others, band, ahead=True)
-    if leader is None or gap > LOOKAHEAD:
-        return np.inf
-    v = me.road_velocity()[0]
-    return idm_interaction(v, gap, v - leader.road_velocity()[0], rules)
+    return _braking_behind(me, leader, gap, rules)
 
 
 def lane_change_is_safe(
@@ -85,18 +91,12 @@ def lane_change_is_safe(
     """MOBIL's safety criterion for ``me`` moving into the lane ``target`` = (d_low, d_high):
     no body overlaps there, and neither the new follower behind ``me`` nor ``me`` behind its
     new leader must brake harder than ``max_braking_imposed``."""
-    limit = -rules.max_braking_imposed
     for other in others:
         if other is not me and _overlaps(other, target) and abs(other.s - me.s) < (other.LENGTH + me.LENGTH) / 2:
             return False
-    leader, gap = nearest(me, others, target, ahead=True)
-    if leader is not None and gap <= LOOKAHEAD:
-        v = me.road_velocity()[0]
-        if idm_interaction(v, gap, v - leader.road_velocity()[0], rules) < limit:
-            return False
-    follower, gap = nearest(me, others, target, ahead=False)
-    if follower is not None and gap <= LOOKAHEAD:
-        v = follower.road_velocity()[0]
-        if idm_interaction(v, gap, v - me.road_velocity()[0], rules) < limit:
-            return False
-    return True
+    leader, ahead = nearest(me, others, target, ahead=True)
+    follower, behind = nearest(me, others, target, ahead=False)
+    limit = -rules.max_braking_imposed
+    mine = _braking_behind(me, leader, ahead, rules)
+    theirs = _braking_behind(follower, me, behind, rules) if follower is not None else np.inf
+    return bool(mine >= limit and theirs >= limit)

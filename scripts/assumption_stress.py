@@ -29,7 +29,7 @@ import numpy as np
 
 from agents.atomic import write_text_atomic
 from agents.bench_plots import collision_rate_errorbar, save_figure
-from agents.benchmark import parallel_map, rows_to_csv, wilson_interval
+from agents.benchmark import collision_rate, parallel_map, rows_to_csv
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 from gridmpc_env._validation import deep_merge
@@ -65,11 +65,9 @@ def aggregate(rows: list[dict[str, Any]], factors: Sequence[float]) -> dict[str,
                 group = [r for r in rows if r["scenario"] == f"{kind}@{factor:g}" and r["agent"] == agent]
                 if not group:
                     continue
-                hits = np.array([r["collision"] for r in group], dtype=float)
-                low, high = wilson_interval(float(hits.mean()), len(group))
                 points.append({
-                    "factor": factor, "episodes": len(group), "collisions": int(hits.sum()),
-                    "collision_rate": float(hits.mean()), "collision_low": low, "collision_high": high,
+                    "factor": factor, **collision_rate(group),
+                    "collisions": int(sum(r["collision"] > 0 for r in group)),
                     "from_behind": int(sum(r["rear_collision"] > 0 for r in group)),
                     "offroad": int(sum(r["offroad"] > 0 for r in group)),
                     "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),

@@ -22,7 +22,7 @@ import numpy as np
 
 from agents.atomic import write_text_atomic
 from agents.bench_plots import collision_rate_errorbar, save_figure
-from agents.benchmark import parallel_map, rows_to_csv, wilson_interval
+from agents.benchmark import collision_rate, parallel_map, rows_to_csv
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 
@@ -45,11 +45,8 @@ def aggregate(rows: list[dict[str, Any]], rates: Sequence[float]) -> dict[str, l
         points = []
         for rate in rates:
             group = [r for r in rows if r["agent"] == f"{target}/{kind}@{rate:g}"]
-            hits = np.array([r["collision"] for r in group])
-            low, high = wilson_interval(float(hits.mean()), len(group))
             points.append({
-                "fault_rate": rate, "episodes": len(group), "collision_rate": float(hits.mean()),
-                "collision_low": low, "collision_high": high,
+                "fault_rate": rate, **collision_rate(group),
                 "offroad": int(sum(r["offroad"] for r in group)),
                 "invariant_violations": int(np.nansum([r["invariant_violations"] for r in group])),
                 "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),

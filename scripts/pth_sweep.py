@@ -23,7 +23,7 @@ import numpy as np
 
 from agents.atomic import write_text_atomic
 from agents.bench_plots import collision_rate_errorbar, save_figure
-from agents.benchmark import parallel_map, rows_to_csv, wilson_interval
+from agents.benchmark import collision_rate, parallel_map, rows_to_csv
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 
@@ -44,12 +44,9 @@ def aggregate(rows: list[dict[str, Any]], thresholds: Sequence[float]) -> dict[s
         table[agent] = []
         for p in thresholds:
             group = [r for r in rows if r["agent"] == f"{agent}@{p:g}"]
-            collisions = np.array([r["collision"] for r in group])
             gaps = np.array([r["min_gap"] for r in group], dtype=float)
-            low, high = wilson_interval(float(collisions.mean()), len(group))
             table[agent].append({
-                "p_th": p, "episodes": len(group), "collision_rate": float(collisions.mean()),
-                "collision_low": low, "collision_high": high,
+                "p_th": p, **collision_rate(group),
                 "mean_speed": float(np.mean([r["mean_speed"] for r in group])),
                 "mean_min_gap": float(np.nanmean(gaps)) if np.isfinite(gaps).any() else math.nan,
                 "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),

@@ -100,9 +100,12 @@ def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
         rates, lows, highs = [], [], []
         for group in groups:
             mine = [r for r in ok if r["agent"] == agent and group_of(r) == group]
-            rate = sum(_num(r, "collision") > 0 for r in mine) / max(len(mine), 1)
-            low, high = benchmark.wilson_interval(rate, max(len(mine), 1))
-            rates, lows, highs = [*rates, rate], [*lows, rate - low], [*highs, high - rate]
+            point = benchmark.collision_rate(mine) if mine else {"collision_rate": 0.0, "collision_low": 0.0,
+                                                                  "collision_high": 0.0}  # fmt: skip
+            rate = point["collision_rate"]
+            rates.append(rate)
+            lows.append(rate - point["collision_low"])
+            highs.append(point["collision_high"] - rate)
         x = np.arange(len(groups)) + (j - (len(agents) - 1) / 2) * width
         axes[0].bar(x, rates, width, yerr=[lows, highs], capsize=2, label=agent)
         for key, ax, limit in (("min_gap", axes[1], NEAR_GAP), ("min_ttc", axes[2], NEAR_TTC)):
