@@ -14,6 +14,7 @@ from typing import Any
 import gymnasium as gym
 
 from agents.settings import PlannerSettings, load_agent_config
+from gridmpc_env._validation import deep_merge
 
 AGENT_NAMES = ("smpc", "smpc_fmpc", "idm", "ppo", "sac")
 """The planner alone, the planner guarded by the FMPC, highway-env's IDM / MOBIL, and the
@@ -56,13 +57,17 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
         from agents.baselines import IDMAgent
 
         return IDMAgent(unwrap(env))
+    base = unwrap(env)
+    # What the env says about its traffic (the stock adapter's `planner:`) sits between the
+    # agent's YAML and the caller's overrides; explicit PlannerSettings are taken as they are.
+    traffic = dict(getattr(base, "planner_overrides", None) or {})
     if isinstance(config, PlannerSettings):
         settings = config
     elif isinstance(config, Mapping):
-        settings = load_agent_config(name, config)
+        settings = load_agent_config(name, deep_merge(traffic, dict(config)))
     else:
-        settings = load_agent_config(name if config is None else config)
-    return GridMPCAgent(unwrap(env), settings, mode=name)  # type: ignore[arg-type]
+        settings = load_agent_config(name if config is None else config, traffic)
+    return GridMPCAgent(base, settings, mode=name)  # type: ignore[arg-type]
 
 
 __all__ = ["AGENT_NAMES", "SB3_PREFIX", "PlannerSettings", "check_agent_name", "load_agent_config", "make_agent"]

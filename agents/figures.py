@@ -17,6 +17,7 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Rectangle
 
 from agents.episode import EpisodeLog
+from agents.metrics import FALLBACKS
 from gridmpc_env.grid.plotting import EV_COLOR, TV_COLORS, draw_region, draw_road
 
 LABELS = {"smpc": "SMPC", "smpc_fmpc": "SMPC + FMPC", "idm": "IDM / MOBIL"}
@@ -96,7 +97,7 @@ def controls(logs: Sequence[EpisodeLog], path: Path) -> Path:
         style = LINE_STYLES.get(log.agent, "-")
         for j in range(2):
             axes[j].step(t, u[:, j], style, where="post", label=LABELS.get(log.agent, log.agent))
-        fallback = [k for k, a in enumerate(log.applied) if a in ("failsafe", "terminal_law")]
+        fallback = [k for k, a in enumerate(log.applied) if a in FALLBACKS]
         if fallback:
             axes[0].plot(t[fallback], u[fallback, 0], "o", ms=4, mfc="none", label=f"{LABELS.get(log.agent)}: failsafe")
     for j in range(2):

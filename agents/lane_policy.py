@@ -4,6 +4,12 @@
    the EV, move to the nearest free lane.
 2. After passing a TV by more than ``passed_by`` (15 m, between centres), return in
    front of it, on its lane.
+
+With ``headway`` > 0 (not in the thesis), rule 1 also fires for a TV slower than the
+reference speed within ``occupied_ahead + headway * v_EV``, and the target lane must then
+be a neighbour that offers more speed: its nearest TV within that reach is faster than
+the blocker by ``speed_gain``, or there is none. Our FMPC's terminal set keeps the EV a stopping distance
+behind a TV that may brake hard, beyond the thesis' 20 m at highway speeds.
 """
 
 from __future__ import annotations
@@ -35,11 +41,12 @@ class ReferenceLanePolicy:
     def lane_of(self, d: float) -> int:
         return int(np.clip(np.floor(d / self.lane_width), 0, self.lanes - 1))
 
-    def update(self, ev_s: float, tvs: np.ndarray) -> int:
+    def update(self, ev_s: float, tvs: np.ndarray, ev_speed: float = 0.0, reference_speed: float = np.inf) -> int:
         """The reference lane for this step, from the observation's ``tvs`` rows."""
         present = tvs[:, _TV["presence"]] > 0
         slots = np.flatnonzero(present)
         s = tvs[:, _TV["s"]]
+        v = tvs[:, _TV["v_s"]]
         lanes = np.array([self.lane_of(d) for d in tvs[:, _TV["d"]]])
         cfg = self.settings
         # Rule 2: in front of the passed TV, on its lane.
@@ -50,17 +57,32 @@ class ReferenceLanePolicy:
             elif ev_s - s[k] > cfg.passed_by and self._free(int(lanes[k]), ev_s, s, lanes, slots):
                 self.lane = int(lanes[k])
                 self.passing = None
-        # Rule 1: the reference lane is occupied ahead.
-        ahead = [k for k in slots if lanes[k] == self.lane and 0.0 < s[k] - ev_s < cfg.occupied_ahead]
+        # Rule 1: the reference lane is occupied ahead (or, with a headway, a slower TV is near).
+        reach = cfg.occupied_ahead + cfg.headway * max(ev_speed, 0.0)
+        ahead = [
+            k for k in slots if lanes[k] == self.lane
+            and (0.0 < s[k] - ev_s < cfg.occupied_ahead or (0.0 < s[k] - ev_s < reach and v[k] < reference_speed))
+        ]  # fmt: skip
         if ahead:
             blocker = min(ahead, key=lambda k: s[k])
+            # the thesis: the nearest free lane; in traffic (headway > 0): a neighbour lane that is faster
+            candidates = range(self.lanes) if cfg.headway == 0 else (self.lane - 1, self.lane + 1)
             options = [
-                lane for lane in range(self.lanes) if lane != self.lane and self._free(lane, ev_s, s, lanes, slots)
-            ]
+                lane for lane in candidates if 0 <= lane < self.lanes and lane != self.lane
+                and self._free(lane, ev_s, s, lanes, slots)
+                and (cfg.headway == 0 or self._faster(lane, ev_s, reach, v[blocker] + cfg.speed_gain, s, v, lanes,
+                                                      slots))
+            ]  # fmt: skip
             if options:
                 self.lane = min(options, key=lambda lane: (abs(lane - self.lane), -lane))
                 self.passing = int(blocker)
         return self.lane
+
+    @staticmethod
+    def _faster(lane: int, ev_s: float, reach: float, speed: float, s, v, lanes, slots) -> bool:
+        """Whether ``lane``'s nearest TV ahead within ``reach`` drives at ``speed`` or faster (or there is none)."""
+        leaders = [k for k in slots if lanes[k] == lane and 0.0 < s[k] - ev_s < reach]
+        return not leaders or bool(v[min(leaders, key=lambda k: s[k])] >= speed)
 
     def _free(self, lane: int, ev_s: float, s: np.ndarray, lanes: np.ndarray, slots: np.ndarray) -> bool:
         cfg = self.settings

@@ -14,6 +14,8 @@ METRICS = (
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
 )  # fmt: skip
 """Column names, in order; rates are fractions of the steps, NaN where not applicable."""
+FALLBACKS = ("failsafe_replan", "failsafe", "terminal_law")
+"""``applied`` values of a step whose SMPC input was not applied (``failsafe_rate``)."""
 
 
 def episode_metrics(log: EpisodeLog) -> dict[str, float]:
@@ -75,8 +77,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
     out.update(
         smpc_feasible_rate=float(np.mean(smpc)) if smpc else float("nan"),
         fmpc_feasible_rate=float(np.mean(fmpc)) if fmpc else float("nan"),
-        failsafe_rate=float((applied.count("failsafe") + applied.count("terminal_law")) / max(len(applied), 1))
-        if smpc else float("nan"),
+        failsafe_rate=float(sum(a in FALLBACKS for a in applied) / max(len(applied), 1)) if smpc else float("nan"),
         invariant_violations=float(invariant.count(False)) if invariant else float("nan"),
         planner_ms_p50=float(np.median(ms)) if ms.size else float("nan"),
         planner_ms_p95=float(np.percentile(ms, 95)) if ms.size else float("nan"),

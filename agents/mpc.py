@@ -40,13 +40,20 @@ class Terminal(NamedTuple):
     max_speed: float
     """Speed of the nearest TV ahead in the EV's lane, v_TV* [m/s] (inf if none)."""
     max_s: float
-    """The EV must end behind the TVs that may cut in and that it stays behind: s_N <= max_s [m]."""
+    """The EV must end behind the TVs that may cut in and that it stays behind, by their
+    stopping distance: s_N + speed_slope * v_N <= max_s [m]."""
     min_s: float
     """... and ahead of those it is passing: s_N >= min_s [m] (road frame)."""
     steering: float
     """Steering that follows the lane (0 on straight roads) [rad] (bicycle)."""
     heading: float
     """Heading error that follows the lane (0 on straight roads) [rad] (bicycle)."""
+    speed_slope: float = 0.0
+    """Metres of gap per m/s of terminal speed the stopping distance needs [s]."""
+
+    def s_excess(self, s: float, v: float) -> float:
+        """How far (s, v) lies beyond the set's rear bound s_N + c v_N <= max_s [m] (< 0: inside)."""
+        return float(s + self.speed_slope * v - self.max_s)
 
 
 class GridMPC:
@@ -80,6 +87,7 @@ class GridMPC:
         guess: tuple[np.ndarray, np.ndarray],
         terminal: Terminal | None = None,
         rng: np.random.Generator | None = None,
+        rear_bound: tuple[float, float] | None = None,
     ) -> MPCSolution:
         """Solve from x0 on ``regions`` (one per step 1..N) toward (d_ref, v_ref).
 
@@ -88,6 +96,8 @@ class GridMPC:
                 warm-start from (the shifted previous solution).
             terminal: the terminal set (FMPC) or None (SMPC).
             rng: source of the fault-injection draws.
+            rear_bound: (c, b) of s_N + c v_N <= b without the rest of a terminal set (the
+                SMPC's end: it may still stop behind the TVs ahead); ``terminal`` has its own.
         """
         start = time.perf_counter()
         n, model = self.n, self.model
@@ -107,9 +117,9 @@ class GridMPC:
         region_b = regions.b - np.abs(regions.a[..., 0]) * half_s[:, None] - np.abs(regions.a[..., 1]) * half_d[:, None]
         x_ref = np.tile([0.0, v_ref, d_ref, 0.0], (n, 1))
         bounds_x, bounds_u = self._bounds(terminal)
+        terminal_row = None if rear_bound is None else (rear_bound[0], rear_bound[1] - s0)
         if terminal is not None:
-            bounds_x[1][-1, 0] = terminal.max_s - s0
-            bounds_x[0][-1, 0] = terminal.min_s - s0
+            terminal_row = (terminal.speed_slope, terminal.max_s - s0)
             bounds_x[0][-1, 0] = terminal.min_s - s0
             if isinstance(model, BicycleModel):
                 x_ref[-1, 3] = terminal.heading
@@ -118,7 +128,15 @@ class GridMPC:
         for _ in range(1 if model.linear else self.settings.sqp_iterations):
             dynamics = model.linearize(x_bar, u_bar, s0)
             result = self.qp.solve(
-                x0, dynamics, x_ref, bounds_x, bounds_u, regions.a, region_b, guess=(x_bar[1:], u_bar)
+                x0,
+                dynamics,
+                x_ref,
+                bounds_x,
+                bounds_u,
+                regions.a,
+                region_b,
+                guess=(x_bar[1:], u_bar),
+                terminal_row=terminal_row,
             )
             iterations += result.iterations
             if not result.solved:
@@ -131,7 +149,7 @@ class GridMPC:
         if fault:  # an injected timeout: the solve ran, its result missed the deadline
             return self._fail("injected solver timeout", start, iterations)
         x = model.rollout(x0, u, s0)
-        violation = self._violation(x, u, regions, bounds_x, bounds_u)
+        violation = self._violation(x, u, regions, bounds_x, bounds_u, terminal_row)
         if violation:
             return self._fail(f"verification: {violation}", start, iterations, u, x + shift)
         return MPCSolution(True, u, x + shift, "", (time.perf_counter() - start) * 1e3, iterations)
@@ -149,10 +167,12 @@ class GridMPC:
                 x_lo[-1, 3] = x_hi[-1, 3] = 0.0  # v_d = 0 in the terminal set
         return (x_lo, x_hi), (u_lo, u_hi)
 
-    def _violation(self, x, u, regions: Regions, bounds_x, bounds_u) -> str:
+    def _violation(self, x, u, regions: Regions, bounds_x, bounds_u, terminal_row=None) -> str:
         """What the exact trajectory violates beyond the tolerance ('' if nothing)."""
         tol = self.settings.constraint_tolerance
         states = x[1:]
+        if terminal_row is not None and states[-1, 0] + terminal_row[0] * states[-1, 1] > terminal_row[1] + tol:
+            return "terminal set: too close behind a TV for the terminal speed"
         if np.any(states < bounds_x[0] - tol) or np.any(states > bounds_x[1] + tol):
             k = int(np.argmax(np.any((states < bounds_x[0] - tol) | (states > bounds_x[1] + tol), axis=1)))
             return f"state bounds at step {k + 1}"

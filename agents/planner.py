@@ -11,6 +11,13 @@ step which input to apply:
    otherwise apply the stored failsafe's next input and shift it; past its end, apply
    the terminal control law (keep the lane, brake to the terminal speed).
 
+Two additions to the thesis, both keeping its guarantee (an applied input always has a
+failsafe behind it): the FMPC that certifies u_SMPC(0) ends ``acceptance_margin`` inside
+the terminal set, and when it fails, an FMPC from x_0 itself re-plans the failsafe
+(``replan_failsafe``); its first input is applied and the rest stored. Without them the
+SMPC drives the state to the edge of the set from which a failsafe exists, where the only
+failsafe left brakes at full force: the EV alternates full throttle and full braking.
+
 At the first step an FMPC from x_0 provides the initial failsafe (Assumptions 3 / 6).
 """
 
@@ -71,6 +78,10 @@ class GridMPCAgent:
         self.lane_policy = ReferenceLanePolicy(
             settings.lane_policy, env.geometry.lanes, env.geometry.lane_width, initial
         )
+        ev_brake = -float(self.model.u_min[0])
+        brake = settings.terminal_brake
+        self.terminal_brake = ev_brake if brake is None else min(brake, ev_brake)
+        """The terminal law's largest deceleration [m/s^2]."""
         self.rng = np.random.default_rng(0)
         self._space = env.observer.space()
         self.last_step_info: dict[str, Any] = {}
@@ -120,9 +131,9 @@ class GridMPCAgent:
         tvs = obs["tvs"]
         if self.steps == 0 and self.env.config.ego.reference_lane is None:
             self.lane_policy.reset(self.env.geometry.lane_index(float(x0[2])))  # wherever the episode put the EV
-        lane = self.lane_policy.update(float(x0[0]), tvs)
-        d_ref = float(self.env.geometry.lane_centre(lane))
         v_ref = self.env.config.ego.reference_speed
+        lane = self.lane_policy.update(float(x0[0]), tvs, float(self.model.speed(x0)), v_ref)
+        d_ref = float(self.env.geometry.lane_centre(lane))
         n_s, n_f = self.settings.horizon_smpc, self.settings.horizon_fmpc
         smpc_guess = self._guess(self.previous_smpc, x0, n_s, d_ref, v_ref)
         info: dict[str, Any] = {"reference_lane": lane}
@@ -141,7 +152,17 @@ class GridMPCAgent:
         grids = self._grids(tvs, smpc_guess, fmpc_guess, fmpc_offset=1)
         self._reach = _lateral_reach(grids, tvs)
         info.update(grid_ms=grids.grid_ms, hull_ms=grids.hull_ms)
-        smpc = self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, smpc_guess, rng=self.rng)
+        rear = self._smpc_rear_bound(x0, smpc_guess, tvs, grids) if self.settings.smpc_rear_bound else None
+        smpc = self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, smpc_guess, rng=self.rng, rear_bound=rear)
+        own_lane = self._lane_centre(float(x0[2]))
+        if not smpc.feasible and self.settings.keep_lane_retry and d_ref != own_lane:
+            # The lane change the lane policy asks for has no room yet: plan to keep the lane
+            # (on the same regions) rather than give the step to the failsafe.
+            keep_guess = cruise(self.model, x0, n_s, own_lane, v_ref)
+            rear = self._smpc_rear_bound(x0, keep_guess, tvs, grids) if self.settings.smpc_rear_bound else None
+            keep = self.smpc.solve(x0, grids.smpc_regions, own_lane, v_ref, keep_guess, rng=self.rng, rear_bound=rear)
+            if keep.feasible:
+                smpc = keep
         fmpc: MPCSolution | None = None
         if self.mode == "smpc":
             if smpc.feasible:
@@ -153,16 +174,18 @@ class GridMPCAgent:
             x1 = self.model.step(x0, smpc.u[0])
             guess = self._fmpc_guess(x1, tvs)
             s_end = _s_end(grids, tvs, 1)
-            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs, s_end, float(x0[0]))
-            terminal = self._terminal(x1, guess[0][-1], tvs, self._reach, s_end, float(x0[0]))
+            margin = self.settings.acceptance_margin
+            fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs, s_end, float(x0[0]), margin)
+            terminal = self._terminal(x1, guess[0][-1], tvs, self._reach, s_end, float(x0[0]), margin)
             # how far the guess ends outside the terminal set's s-range
-            beyond = max(guess[0][-1, 0] - terminal.max_s, terminal.min_s - guess[0][-1, 0])
+            end = guess[0][-1]
+            beyond = max(terminal.s_excess(end[0], end[1]), terminal.min_s - end[0])
             if not fmpc.feasible and beyond > self.settings.regions.rear_margin:
                 # The regions follow the guess, which ends too far ahead for the terminal set
                 # (a TV started to cut in): try once more around a plan that brakes into it.
                 braking = self._braking_rollout(x1, n_f, terminal)
                 retry = self._grids(tvs, smpc_guess, braking, fmpc_offset=1)
-                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end, float(x0[0]))
+                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end, float(x0[0]), margin)
                 grids = grids._replace(
                     fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions
                 )
@@ -170,9 +193,9 @@ class GridMPCAgent:
                 applied, u = "smpc", smpc.u[0]
                 self._store_failsafe(fmpc)
             else:
-                applied, u = self._fallback(x0, tvs)
+                applied, u = self._replan_or_fallback(x0, tvs, smpc_guess)
         else:
-            applied, u = self._fallback(x0, tvs)
+            applied, u = self._replan_or_fallback(x0, tvs, smpc_guess)
         self.previous_smpc = smpc if smpc.feasible else None
         info.update(self._step_info(smpc, fmpc, applied, grids))
         info["total_ms"] = (time.perf_counter() - t_start) * 1e3
@@ -181,22 +204,66 @@ class GridMPCAgent:
         return np.clip(u, self.model.u_min, self.model.u_max)
 
     # --- helpers ---------------------------------------------------------------------------
-    def _solve_fmpc(self, x_start, regions: Regions, guess, tvs, s_end=None, s_now=None) -> MPCSolution:
-        """The FMPC toward the terminal set of the lane its guess ends in. The set depends on
-        that lane (which TVs bound it), so a solution that ends in another lane is solved
-        once more around itself, and refused if it still misses its own lane's set."""
+    def _smpc_rear_bound(self, x0, guess, tvs, grids: PlannerGrids) -> tuple[float, float]:
+        """(c, b) of s_N + c v_N <= b: the SMPC's last state can still stop behind the TVs the
+        FMPC's terminal set holds it behind, by the stopping distance's tangent at the guess's
+        last speed (no speed bound: a slow TV far ahead must not slow the SMPC down). Without
+        it the SMPC accelerates toward the reference speed, leaves the braking beyond its
+        horizon, and the FMPC refuses it a step later; the FMPC still decides what is safe."""
+        s_end = _s_end(grids, tvs, self.settings.horizon_smpc - self.settings.horizon_fmpc)
+        end = guess[0][-1]
+        terminal = self._terminal(x0, end, tvs, self._reach, s_end, None, self.settings.acceptance_margin,
+                                  tangent_at=float(end[1]), end_step=self.settings.horizon_smpc)  # fmt: skip
+        return terminal.speed_slope, terminal.max_s
+
+    def _replan_or_fallback(self, x0, tvs, smpc_guess) -> tuple[str, np.ndarray]:
+        """An FMPC from x_0 (``replan_failsafe``): if feasible, its first input is as safe as
+        the stored failsafe's (its tail is a failsafe from x_1) and, planned on today's TVs,
+        usually gentler; before any failsafe exists it certifies the EV from here on. It is
+        warm-started by the stored failsafe (else the terminal law), then, if that fails, by
+        a braking plan into the terminal set: the regions follow the guess, and a state too
+        close behind a car needs a plan that drops back. Otherwise the stored failsafe
+        (thesis 3.6.1)."""
+        if self.mode != "smpc_fmpc" or not self.settings.replan_failsafe:
+            return self._fallback(x0, tvs)
+        n = self.settings.horizon_fmpc
+        stored = self.failsafe if self.failsafe is not None else np.empty((0, 2))
+        guess_x = self.model.rollout(x0, stored[:n])
+        guess_u = stored[:n]
+        if len(guess_u) < n:
+            tail_x, tail_u = self._terminal_law_rollout(guess_x[-1], n - len(guess_u), tvs)
+            guess_x, guess_u = np.concatenate([guess_x, tail_x[1:]]), np.concatenate([guess_u, tail_u])
+        reach, guess = self._reach, (guess_x, guess_u)
+        for attempt in range(2):
+            grids = self._grids(tvs, smpc_guess, guess, fmpc_offset=0)
+            self._reach = _lateral_reach(grids, tvs)
+            s_end = _s_end(grids, tvs, 0)
+            replan = self._solve_fmpc(x0, grids.fmpc_regions, guess, tvs, s_end)
+            if replan.feasible:
+                self.failsafe = replan.u[1:].copy()  # u_0 is applied now
+                self.certified = True
+                return "failsafe_replan", replan.u[0]
+            if attempt == 0:
+                guess = self._braking_rollout(x0, n, self._terminal(x0, guess[0][-1], tvs, self._reach, s_end))
+        self._reach = reach
+        return self._fallback(x0, tvs)
+
+    def _solve_fmpc(self, x_start, regions: Regions, guess, tvs, s_end=None, s_now=None, margin=0.0) -> MPCSolution:
+        """The FMPC toward the terminal set of the lane its guess ends in, ``margin`` inside it.
+        The set depends on that lane (which TVs bound it), so a solution that ends in another
+        lane is solved once more around itself, and refused if it still misses its own lane's set."""
         d_ref = self._lane_centre(float(x_start[2]))
         for _ in range(2):
-            terminal = self._terminal(x_start, guess[0][-1], tvs, self._reach, s_end, s_now)
+            terminal = self._terminal(x_start, guess[0][-1], tvs, self._reach, s_end, s_now, margin)
             v_ref = min(self.env.config.ego.reference_speed, terminal.max_speed)
             solution = self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng)
             if not solution.feasible or self._lane_centre(solution.x[-1, 2]) == self._lane_centre(guess[0][-1, 2]):
                 return solution
             guess = (solution.x, solution.u)
         end = solution.x[-1]
-        own = self._terminal(x_start, end, tvs, self._reach, s_end, s_now)
+        own = self._terminal(x_start, end, tvs, self._reach, s_end, s_now, margin)
         tol = self.settings.solver.constraint_tolerance
-        if end[0] > own.max_s + tol or end[0] < own.min_s - tol or self.model.speed(end) > own.max_speed + tol:
+        if own.s_excess(end[0], end[1]) > tol or end[0] < own.min_s - tol or end[1] > own.max_speed + tol:
             return solution._replace(feasible=False, reason="verification: misses the terminal set of its end lane")
         return solution
 
@@ -214,13 +281,15 @@ class GridMPCAgent:
         return x, u
 
     def _braking_rollout(self, x_start, n: int, terminal: Terminal):
-        """Constant deceleration (at most the EV's) that ends 2 m before ``terminal.max_s`` at
-        no more than ``terminal.max_speed``, keeping the lane: a guess for the FMPC."""
+        """Constant deceleration (at most the EV's) that ends 2 m inside the terminal set's rear
+        bound at no more than ``terminal.max_speed``, keeping the lane: a guess for the FMPC."""
         horizon = n * self.dt
         s0, v0 = float(x_start[0]), float(self.model.speed(x_start))
         accel = (terminal.max_speed - v0) / horizon
         if np.isfinite(terminal.max_s):
-            accel = min(accel, 2.0 * (terminal.max_s - 2.0 - s0 - v0 * horizon) / horizon**2)
+            # rear bound taken at the terminal speed: a position the guess may end at
+            rear = terminal.max_s - terminal.speed_slope * min(terminal.max_speed, v0)
+            accel = min(accel, 2.0 * (rear - 2.0 - s0 - v0 * horizon) / horizon**2)
         accel = float(np.clip(accel, self.model.u_min[0], 0.0))
         x = np.empty((n + 1, 4))
         u = np.empty((n, 2))
@@ -271,13 +340,16 @@ class GridMPCAgent:
         return "terminal_law", self._terminal_law(x0, tvs)
 
     def _terminal_law(self, x, tvs) -> np.ndarray:
-        """Keep the lane and brake (at most ``terminal_brake``) to the terminal speed."""
+        """Keep the lane and brake (at most ``self.terminal_brake``) to the terminal speed."""
         speed = float(self.model.speed(x))
         target = min(self._safe_speed(x, tvs, self._reach), speed)
-        accel = float(np.clip((target - speed) / self.dt, -self.settings.terminal_brake, 0.0))
+        accel = float(np.clip((target - speed) / self.dt, -self.terminal_brake, 0.0))
         return np.array([accel, self.model.lateral_hold(x, self._lane_centre(float(x[2])))])
 
-    def _terminal(self, x_start, x_terminal, tvs, reach=None, s_end=None, s_now=None) -> Terminal:
+    def _terminal(
+        self, x_start, x_terminal, tvs, reach=None, s_end=None, s_now=None, margin=0.0,
+        tangent_at: float | None = None, end_step: int | None = None,
+    ) -> Terminal:  # fmt: skip
         """The terminal set (thesis 3.3) plus what makes it hold against cut-ins.
 
         TVs ahead of the EV that are in, or may cut into, the lane the EV ends in: the EV
@@ -290,10 +362,14 @@ class GridMPCAgent:
         Args:
             s_end: worst-case (s_min, s_max) of every TV slot at the FMPC's last step.
             s_now: the EV's s now (the TV rows are now's); default x_start's.
+            margin: how much further behind (or ahead of) the TVs the set ends [m].
+            tangent_at: None bounds the stopping distance by its chord over [0, v_TV] (a
+                guarantee); a speed, by its tangent there (the SMPC's estimate) [m/s].
+            end_step: the set's step counted from now (default the FMPC's last).
         """
         probe = np.array([x_start[0] if s_now is None else s_now, 0.0, x_terminal[2], 0.0])
         relevant = self._relevant_ahead(probe, tvs, reach)
-        max_s, min_s = np.inf, -np.inf
+        max_s, min_s, slope = np.inf, -np.inf, 0.0
         if s_end is not None and relevant.any():
             gaps = (self.env.config.ego.length + tvs[:, _TV["length"]]) / 2 + self.settings.terminal_gap
             nominal = (s_end[:, 0] + s_end[:, 1]) / 2
@@ -303,39 +379,66 @@ class GridMPCAgent:
             # A branch the EV cannot reach is no choice; between two, the guess decides.
             passing = relevant & can_pass & (~can_stay_behind | (x_terminal[0] > nominal))
             behind = relevant & ~passing
-            if behind.any():
-                max_s = float(np.min(s_end[behind, 0] - gaps[behind] - self._braking_margin(tvs, s_now)[behind]))
             if passing.any():
-                min_s = float(np.max(s_end[passing, 1] + gaps[passing]))
+                min_s = float(np.max(s_end[passing, 1] + gaps[passing])) + margin
             relevant = behind
         max_speed = self._speed_of(relevant, tvs)
+        if s_end is not None and relevant.any():
+            # s_N + D_i(v_N) <= s_min_i - gap_i for each TV i behind which the EV ends, with D_i
+            # the gap the terminal law may lose behind it (_braking_margin). One row with the
+            # largest slope and the nearest TV's bound implies every TV's (v_N >= 0).
+            # The set's step from now: an FMPC from x_1 ends one step after one from x_0.
+            steps = end_step if end_step is not None else self.settings.horizon_fmpc + (s_now is not None)
+            rear = s_end[relevant, 0] - gaps[relevant] - margin
+            if tangent_at is None:
+                # The least c with c v >= D_i(v) on [0, v_TV]: D's chord when D is convex (when
+                # b_EV > b_TV, or b_EV >= b_TV / 2), else the largest D(v) / v of 32 samples.
+                speeds = max_speed * np.arange(1, 33) / 32
+                shrink = self._braking_margin(tvs, steps, speeds)[relevant]
+                slope = float(np.max(shrink / speeds)) if max_speed > 0 else 0.0
+                max_s = float(np.min(rear))
+            else:  # D_i's tangent at tangent_at: s_N + D_i(v) + D_i'(v) (v_N - v) <= rear_i
+                v, eps = max(tangent_at, 0.0), 0.05
+                shrink = self._braking_margin(tvs, steps, v)[relevant]
+                rate = (self._braking_margin(tvs, steps, v + eps)[relevant] - shrink) / eps
+                slope = float(np.max(rate))
+                max_s = float(np.min(rear - shrink + slope * v))
         if isinstance(self.model, BicycleModel):
             steering, heading = self.model.steady_steering(float(x_terminal[0]), float(x_terminal[2]))
-            return Terminal(max_speed, max_s, min_s, steering, heading)
-        return Terminal(max_speed, max_s, min_s, 0.0, 0.0)
+            return Terminal(max_speed, max_s, min_s, steering, heading, slope)
+        return Terminal(max_speed, max_s, min_s, 0.0, 0.0, slope)
 
-    def _braking_margin(self, tvs: np.ndarray, s_now: float | None) -> np.ndarray:
-        """Extra gap behind each TV slot that keeps the terminal set invariant when the TV
-        brakes as hard as its model allows, during the horizon and after it [m].
+    def _braking_margin(self, tvs: np.ndarray, steps: int, v_end) -> np.ndarray:
+        """The gap D_i(v) the terminal law may lose behind each TV slot i from an EV terminal
+        speed v, when the TV brakes as hard as its model allows, during the horizon and after
+        it [m]; ``v_end`` a scalar (shape (n_tv,)) or an array of speeds (shape (n_tv, n_v)).
 
-        The terminal speed bound is the TV's speed now (thesis 3.3), but by the horizon's
-        end the TV may be slower by its braking bound b_TV times the horizon. From there the
-        terminal law (braking b_EV) brakes to the TV's speed while the gap shrinks by at
-        most dv^2 / (2 (b_EV - b_TV)), or by the difference of the stopping distances if
-        the TV stops first: the classic safe-distance argument.
+        The TV's worst-case position at the horizon's end (``s_end``) has it braking at its
+        bound b_TV through the horizon, so it is then as slow as w = v_TV - b_TV T. From
+        there the terminal law brakes (at most b_EV) whenever the EV is faster than the TV:
+        the classic safe-distance argument, case by case in the code. D(0) = 0.
         """
         b_tv = -float(self.env.tv_dynamics.u_min[0])  # total acceleration bound, noise included
-        b_ev = min(self.settings.terminal_brake, -float(self.model.u_min[0]))
-        steps = self.settings.horizon_fmpc + (0 if s_now is None else 1)  # an FMPC from x_1 ends one step later
-        v_ev = np.maximum(tvs[:, _TV["v_s"]], 0.0)  # the terminal speed bound
-        v_tv = np.maximum(v_ev - b_tv * steps * self.dt, 0.0)  # the TV's slowest speed then
+        b_ev = self.terminal_brake
+        v_now = np.maximum(tvs[:, _TV["v_s"]], 0.0)
+        w = np.maximum(v_now - b_tv * steps * self.dt, 0.0)  # the TV's slowest speed then
+        v = np.maximum(np.asarray(v_end, dtype=float), 0.0)
+        if v.ndim:
+            w = w[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
-            # Both brake from there: the gap shrinks until the speeds meet, at t* = dv / (b_EV - b_TV),
-            # or, if the TV stops first, until the EV stops (the difference of the stopping distances).
-            meet = (v_ev - v_tv) / (b_ev - b_tv) if b_ev > b_tv else np.full_like(v_ev, np.inf)
-            to_meet = (v_ev - v_tv) ** 2 / (2.0 * (b_ev - b_tv)) if b_ev > b_tv else np.full_like(v_ev, np.inf)
-            to_stop = v_ev**2 / (2.0 * b_ev) - v_tv**2 / (2.0 * b_tv) if b_tv > 0 else np.zeros_like(v_ev)
-        return np.where(meet * b_tv <= v_tv, to_meet, np.maximum(to_stop, 0.0))
+            stops = v**2 / (2.0 * b_ev) - w**2 / (2.0 * b_tv) if b_tv > 0 else np.zeros_like(v * w)
+            if b_ev > b_tv:
+                # Faster EV: the gap shrinks until the speeds meet, at t* = (v - w) / (b_EV - b_TV),
+                # or, if the TV stops before t*, until the EV stops. A slower EV is never caught.
+                closing = v - w
+                meets = closing * b_tv / (b_ev - b_tv) <= w
+                lost = np.where(meets, closing**2 / (2.0 * (b_ev - b_tv)), stops)
+                return np.where(closing > 0, np.maximum(lost, 0.0), 0.0 * lost)
+            # b_EV <= b_TV: a faster EV loses the difference of the stopping distances; a slower
+            # one keeps its speed until the TV slows to it, gaining (w - v)^2 / (2 b_TV), then
+            # brakes less hard than the TV does.
+            slower = v**2 / (2.0 * b_ev) - (v**2 + (w - v) ** 2) / (2.0 * b_tv)
+            return np.maximum(np.where(v >= w, stops, slower), 0.0)
 
     def _reachable_s(self, x, n: int) -> tuple[float, float]:
         """Smallest and largest s the EV can reach in n steps (full braking / acceleration)."""

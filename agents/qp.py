@@ -6,7 +6,8 @@ u in R^2. Constraints, in this row order:
 1. dynamics   x_{k+1} - A_k x_k - B_k u_k = c_k   (x_0 enters the bounds of k = 0),
 2. state bounds on x_1 .. x_N (terminal-set bounds go here too),
 3. input bounds on u_0 .. u_{N-1},
-4. the admissible region of every step, a_kr . [s_k, d_k] <= b_kr, r = 1..4 (eq. 2.14g).
+4. the admissible region of every step, a_kr . [s_k, d_k] <= b_kr, r = 1..4 (eq. 2.14g),
+5. one terminal row s_N + c v_N <= b (the FMPC's terminal set; inactive for the SMPC).
 
 The sparsity never changes: dynamics blocks are stored dense (explicit zeros included)
 so that time-varying linearizations only update values.
@@ -106,6 +107,10 @@ class MPCQP:
     def row_region(self) -> int:
         return 2 * self.n * NX + self.n * NU
 
+    @property
+    def row_terminal(self) -> int:
+        return self.row_region + self.n * NR
+
     def _pattern(self) -> tuple[np.ndarray, np.ndarray, dict[str, dict[tuple[int, ...], int]]]:
         rows: list[int] = []
         cols: list[int] = []
@@ -136,10 +141,12 @@ class MPCQP:
                 row = self.row_region + k * NR + r
                 add("Rs", (k, r), row, self.xi(k + 1) + 0)
                 add("Rd", (k, r), row, self.xi(k + 1) + 2)
+        add("Ts", (), self.row_terminal, self.xi(n) + 0)
+        add("Tv", (), self.row_terminal, self.xi(n) + 1)
         return np.array(rows), np.array(cols), slots
 
     def _fixed_values(self) -> None:
-        for kind in ("eye", "xb", "ub"):
+        for kind in ("eye", "xb", "ub", "Ts"):
             for slot in self.slots[kind].values():
                 self.values[slot] = 1.0
 
@@ -154,6 +161,7 @@ class MPCQP:
         region_a: np.ndarray,
         region_b: np.ndarray,
         guess: tuple[np.ndarray, np.ndarray] | None = None,
+        terminal_row: tuple[float, float] | None = None,
     ) -> QPResult:
         """Update the numbers and solve.
 
@@ -165,6 +173,7 @@ class MPCQP:
             bounds_u: lower / upper bounds on u_0..u_{N-1}, each (N, 2).
             region_a, region_b: half-spaces per step, (N, 4, 2) and (N, 4).
             guess: (x_1..x_N, u_0..u_{N-1}) to warm-start from.
+            terminal_row: (c, b) of s_N + c v_N <= b; None leaves the row inactive.
         """
         a_k, b_k, c_k = dynamics
         n = self.n
@@ -182,7 +191,10 @@ class MPCQP:
         lo[self.row_input : self.row_region] = bounds_u[0].ravel()
         up[self.row_input : self.row_region] = bounds_u[1].ravel()
         lo[self.row_region :] = -np.inf
-        up[self.row_region :] = region_b.ravel()
+        up[self.row_region : self.row_terminal] = region_b.ravel()
+        slope, bound = (0.0, np.inf) if terminal_row is None else terminal_row
+        v[self.slots["Tv"][()]] = slope
+        up[self.row_terminal] = bound
         if np.any(lo > up) or np.any(up == -np.inf) or np.any(lo == np.inf):  # an empty set: infeasible, no solve
             nan = np.full(self.n_z, np.nan)
             return QPResult(nan[: self.n_x].reshape(n, NX), nan[self.n_x :].reshape(n, NU), "empty bounds", False, 0)

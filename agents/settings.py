@@ -78,10 +78,20 @@ class LanePolicySettings:
     """Return in front of a passed TV once the EV's centre is this far ahead of it [m]."""
     clear_behind: float = 10.0
     """A target lane must also be free this far behind the EV's centre [m]."""
+    headway: float = 0.0
+    """Also change lane for a TV slower than the reference speed closer than ``occupied_ahead``
+    plus this time gap at the EV's speed [s]. 0 is the thesis' rule. The FMPC's terminal
+    set keeps the EV a stopping distance behind a TV that may brake at its bound (about 2 s
+    at 20 m/s in highway-env's traffic), so behind such a TV the thesis' 20 m rule never fires."""
+    speed_gain: float = 1.0
+    """With ``headway``: a lane is worth changing to only if its nearest TV within that
+    reach is faster than the one ahead by this much (or there is none) [m/s]."""
 
     def __post_init__(self) -> None:
         for name in ("occupied_ahead", "passed_by", "clear_behind"):
             check(getattr(self, name) >= 0, name, f"must be >= 0 m, got {getattr(self, name)}")
+        check(self.headway >= 0, "headway", f"must be >= 0 s, got {self.headway}")
+        check(self.speed_gain >= 0, "speed_gain", f"must be >= 0 m/s, got {self.speed_gain}")
 
 
 @dataclass(frozen=True)
@@ -101,9 +111,24 @@ class PlannerSettings:
     """Override of the env's grid p_th (the p_th sweep); None keeps the env's value."""
     heading_pad: float = 0.01
     """Extra heading error [rad] assumed when padding the bicycle's footprint."""
-    terminal_brake: float = 6.0
+    terminal_brake: float | None = None
     """Largest deceleration of the terminal control law past the failsafe sequence [m/s^2];
-    it must exceed the TVs' braking bound, which the terminal set's gap is sized for."""
+    None: the EV's own braking bound (``ego.accel``). The terminal set's gap is sized for it
+    (``GridMPCAgent._braking_margin``): the harder the EV brakes, the closer it may follow."""
+    acceptance_margin: float = 2.0
+    """The FMPC that certifies an SMPC input ends this far inside the terminal set's s-range
+    [m], so that the state stays clear of the edge where the only failsafe brakes fully."""
+    replan_failsafe: bool = True
+    """When the SMPC's input is refused, re-plan the failsafe by an FMPC from x_0 and apply
+    its first input; False applies the stored failsafe, as the thesis does."""
+    smpc_rear_bound: bool = False
+    """The SMPC's last state must be able to stop behind the TVs ahead (worst case, as the
+    FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and
+    being braked by the failsafe. False is the thesis' SMPC, which closes in to the lane
+    policy's 20 m and swerves; use it with ``lane_policy.headway``."""
+    keep_lane_retry: bool = False
+    """If the SMPC toward another reference lane is infeasible, solve it once more keeping
+    the EV's lane (the lane change waits); False gives such steps to the failsafe."""
     terminal_gap: float = 1.0
     """Bumper gap the FMPC's terminal state keeps behind a TV that may cut in [m]."""
     cut_in_margin: float = 0.6
@@ -117,9 +142,11 @@ class PlannerSettings:
         check(self.horizon_fmpc >= 2, "horizon_fmpc", f"must be >= 2, got {self.horizon_fmpc}")
         check(self.p_threshold is None or self.p_threshold > 0, "p_threshold", "must be > 0")
         check(self.heading_pad >= 0, "heading_pad", f"must be >= 0 rad, got {self.heading_pad}")
-        check(self.terminal_brake > 0, "terminal_brake", f"must be > 0 m/s^2, got {self.terminal_brake}")
+        brake = self.terminal_brake
+        check(brake is None or brake > 0, "terminal_brake", f"must be > 0 m/s^2 or null, got {brake}")
         tol = self.solver.constraint_tolerance
         check(self.edge_margin > tol, "edge_margin", f"must exceed solver.constraint_tolerance ({tol})")
+        check(self.acceptance_margin >= 0, "acceptance_margin", f"must be >= 0 m, got {self.acceptance_margin}")
         check(self.terminal_gap >= 0, "terminal_gap", f"must be >= 0 m, got {self.terminal_gap}")
         check(self.cut_in_margin >= 0, "cut_in_margin", f"must be >= 0 m, got {self.cut_in_margin}")
 

@@ -218,9 +218,11 @@ class StockHighwayEnv(GridMPCHighwayEnv):
 
         env_id, overrides = parse_stock(scenario)
         data = deep_merge(stock_settings(), dict(settings or {}))
-        unknown = set(data) - {"highway", "env", "estimator"}
+        unknown = set(data) - {"highway", "env", "estimator", "planner"}
         if unknown:
-            raise ConfigError(f"unknown stock adapter key(s) {sorted(unknown)} (valid: highway, env, estimator)")
+            raise ConfigError(
+                f"unknown stock adapter key(s) {sorted(unknown)} (valid: highway, env, estimator, planner)"
+            )
         highway_config = {**data.get("highway", {}), **overrides}
         self.stock = gym.make(env_id, config=highway_config, render_mode=render_mode)
         stock_config = self._highway.config
@@ -242,6 +244,9 @@ class StockHighwayEnv(GridMPCHighwayEnv):
             build(EstimatorSettings, data.get("estimator"), "estimator"), lanes, LANE_WIDTH
         )
         self.observation_space = self.observer.space()  # type: ignore[assignment]
+        self.planner_overrides: dict[str, Any] = dict(data.get("planner") or {})
+        """Planner settings for this traffic (checked by ``agents.make_agent``, which puts
+        them between the agent's YAML and the caller's overrides)."""
 
     @staticmethod
     def _check_action_ranges(config: EnvConfig, action: Mapping[str, Any]) -> None:

@@ -25,4 +25,7 @@ solver:
   polish: true
   constraint_tolerance: 1.0e-3   # [m], [m/s]
   sqp_iterations: 3
-terminal_brake: 6.0       # terminal control law's largest deceleration (> the TVs' braking) [m/s^2]
+terminal_brake: null      # terminal control law's largest deceleration [m/s^2]; null: the EV's own (ego.accel[0])
+# The thesis' SMPC, the ablation without failsafe reasoning:
+smpc_rear_bound: false    # no stopping-distance bound at the SMPC's end
+keep_lane_retry: false    # no re-solve in the EV's lane when a lane change is infeasible

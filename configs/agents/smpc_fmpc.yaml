@@ -25,4 +25,9 @@ solver:
   polish: true
   constraint_tolerance: 1.0e-3   # [m], [m/s]
   sqp_iterations: 3
-terminal_brake: 6.0       # terminal control law's largest deceleration (> the TVs' braking) [m/s^2]
+terminal_brake: null      # terminal control law's largest deceleration [m/s^2]; null: the EV's own (ego.accel[0])
+# Additions to the thesis (agents/planner.py docstring); the guarantee is unchanged:
+acceptance_margin: 2.0    # the FMPC certifying u_SMPC(0) ends this far inside the terminal set [m]
+replan_failsafe: true     # a refused step re-plans the failsafe by an FMPC from x_0
+smpc_rear_bound: false    # the SMPC's last state can still stop behind the TVs ahead (stock traffic: true)
+keep_lane_retry: false    # an infeasible lane change waits: the SMPC re-solved in the EV's lane (stock: true)

@@ -1,7 +1,9 @@
 # How gridmpc drives highway-env's stock straight-road envs (highway-v0, highway-fast-v0),
 # issue 7. `highway` is merged into the stock env's own config; `env` is our env config
 # for the planner's view of that road (validated like a scenario; the road's lanes come
-# from the stock env); `estimator` reads maneuver probabilities from what a sensor sees.
+# from the stock env); `estimator` reads maneuver probabilities from what a sensor sees;
+# `planner` tunes the SMPC / FMPC planner for this traffic (agents/settings.py keys; they
+# override configs/agents/<agent>.yaml, and a caller's own overrides override them).
 highway:
   policy_frequency: 5          # dt = 0.2 s, ours (highway-env's default is 1 Hz)
   offroad_terminal: true
@@ -48,3 +50,15 @@ estimator:
   deadband: 0.5                # projected offsets below this are lane keeping [m]
   prior: 0.1                   # p_LC of a TV that shows no lateral motion [-]
   max_p_lc: 0.95
+planner:
+  # The SMPC follows a slower TV at the distance the FMPC accepts instead of closing in and
+  # being braked back by the failsafe (full throttle / full braking otherwise).
+  smpc_rear_bound: true
+  keep_lane_retry: true        # a lane change without room yet waits in the EV's lane
+  lane_policy:
+    # The thesis changes lanes only for a TV less than 20 m ahead, but in this traffic the
+    # FMPC keeps the EV a stopping distance behind a TV that may brake at 6 m/s^2 (about
+    # 35 m at 21 m/s), so that rule never fires: here the EV also leaves a lane for a
+    # slower TV within 20 m + 1.5 s at its speed, into a neighbour lane at least 1 m/s faster.
+    headway: 1.5               # [s]
+    speed_gain: 1.0            # [m/s]

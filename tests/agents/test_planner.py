@@ -45,7 +45,8 @@ def test_thesis_scenarios_overtake_and_return_without_collision(scenario: str) -
         applied = [t["applied"] for t in trace]
         outcomes[name] = (d, applied, trace)
     _, applied, trace = outcomes["smpc_fmpc"]
-    assert "failsafe" in applied  # the FMPC was infeasible at some step and the failsafe applied
+    # the FMPC was infeasible at some step and a failsafe applied (re-planned from x_0)
+    assert {"failsafe", "failsafe_replan"} & set(applied)
     assert all(t["fmpc_feasible"] is not None for t in trace if t["smpc_feasible"])
 
 
@@ -71,8 +72,8 @@ def test_blocked_lanes_make_smpc_infeasible_and_the_failsafe_is_applied() -> Non
     assert not info["crashed"]
     infeasible = [t for t in trace if not t["smpc_feasible"]]
     assert infeasible, "the blocked road never made the SMPC infeasible"
-    assert all(t["applied"] in ("failsafe", "terminal_law") for t in infeasible)
-    assert any(t["applied"] == "failsafe" for t in infeasible)
+    assert all(t["applied"] in ("failsafe", "failsafe_replan", "terminal_law") for t in infeasible)
+    assert any(t["applied"] in ("failsafe", "failsafe_replan") for t in infeasible)
 
 
 def test_infeasible_fmpc_applies_the_stored_failsafe_input(monkeypatch) -> None:
