@@ -20,6 +20,7 @@ import numpy as np
 from agents import AGENT_NAMES
 from agents import figures as fig
 from agents.episode import EpisodeLog, run_episode
+from agents.metrics import FALLBACKS
 
 THESIS = ("thesis_linear_lk", "thesis_bicycle_lc", "thesis_curved_two_tv")
 SNAPSHOTS = {
@@ -56,7 +57,7 @@ def summary(log: EpisodeLog) -> str:
     ms = [s.get("total_ms", np.nan) for s in log.steps]
     return (
         f"{log.scenario:22s} {log.agent:10s} crashed={log.crashed!s:5s} "
-        f"failsafe steps={applied.count('failsafe') + applied.count('terminal_law'):3d} "
+        f"failsafe steps={sum(a in FALLBACKS for a in applied):3d} "
         f"min same-lane gap={min(gaps) if gaps else float('nan'):6.1f} m "
         f"first LC={'-' if lc is None else f'{lc:.1f} s':>6s} planner ms median={np.nanmedian(ms):5.1f}"
     )

@@ -11,12 +11,15 @@ step which input to apply:
    otherwise apply the stored failsafe's next input and shift it; past its end, apply
    the terminal control law (keep the lane, brake to the terminal speed).
 
-Two additions to the thesis, both keeping its guarantee (an applied input always has a
-failsafe behind it): the FMPC that certifies u_SMPC(0) ends ``acceptance_margin`` inside
-the terminal set, and when it fails, an FMPC from x_0 itself re-plans the failsafe
-(``replan_failsafe``); its first input is applied and the rest stored. Without them the
-SMPC drives the state to the edge of the set from which a failsafe exists, where the only
-failsafe left brakes at full force: the EV alternates full throttle and full braking.
+Additions to the thesis, all keeping its guarantee (an applied input always has a
+failsafe behind it); README "Beyond the thesis" gives the reasons:
+- the terminal set keeps the stopping gap of a TV braking at its bound, as one QP row in
+  the terminal speed (``_terminal``, ``_braking_margin``);
+- the FMPC that certifies u_SMPC(0) ends ``acceptance_margin`` inside that set;
+- a refused step re-plans the failsafe by an FMPC from x_0 (``replan_failsafe``): its
+  first input is applied and the rest stored;
+- optionally (highway-env's traffic) the SMPC's end can still stop behind the TVs ahead
+  (``smpc_rear_bound``), and an infeasible lane change waits (``keep_lane_retry``).
 
 At the first step an FMPC from x_0 provides the initial failsafe (Assumptions 3 / 6).
 """
@@ -227,13 +230,7 @@ class GridMPCAgent:
         if self.mode != "smpc_fmpc" or not self.settings.replan_failsafe:
             return self._fallback(x0, tvs)
         n = self.settings.horizon_fmpc
-        stored = self.failsafe if self.failsafe is not None else np.empty((0, 2))
-        guess_x = self.model.rollout(x0, stored[:n])
-        guess_u = stored[:n]
-        if len(guess_u) < n:
-            tail_x, tail_u = self._terminal_law_rollout(guess_x[-1], n - len(guess_u), tvs)
-            guess_x, guess_u = np.concatenate([guess_x, tail_x[1:]]), np.concatenate([guess_u, tail_u])
-        reach, guess = self._reach, (guess_x, guess_u)
+        reach, guess = self._reach, self._failsafe_rollout(x0, 0, tvs)
         for attempt in range(2):
             grids = self._grids(tvs, smpc_guess, guess, fmpc_offset=0)
             self._reach = _lateral_reach(grids, tvs)
@@ -270,11 +267,14 @@ class GridMPCAgent:
     def _fmpc_guess(self, x1, tvs):
         """FMPC warm start from x_1: the stored failsafe from the next step on (it is what
         the FMPC must improve on), extended by the terminal law; else the terminal law."""
+        return self._failsafe_rollout(x1, 1, tvs)
+
+    def _failsafe_rollout(self, x_start, skip: int, tvs):
+        """The stored failsafe's inputs after the first ``skip``, rolled out from x_start and
+        extended to the FMPC's horizon by the terminal law (states (N + 1, 4), inputs (N, 2))."""
         n = self.settings.horizon_fmpc
-        if self.failsafe is None or len(self.failsafe) < 2:
-            return self._terminal_law_rollout(x1, n, tvs)
-        u = self.failsafe[1 : n + 1]
-        x = self.model.rollout(x1, u)
+        u = np.empty((0, 2)) if self.failsafe is None else self.failsafe[skip : skip + n]
+        x = self.model.rollout(x_start, u)
         if len(u) < n:
             tail_x, tail_u = self._terminal_law_rollout(x[-1], n - len(u), tvs)
             x, u = np.concatenate([x, tail_x[1:]]), np.concatenate([u, tail_u])

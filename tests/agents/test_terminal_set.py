@@ -152,3 +152,20 @@ def test_the_stock_config_tunes_the_planner_and_callers_override_it() -> None:
     bad = gym.make("gridmpc-stock-highway-v0", scenario=STOCK, settings={"planner": {"lane_policy": {"headwey": 1}}})
     with pytest.raises(ValueError, match="headwey"):
         make_agent("smpc_fmpc", bad)
+
+
+def test_in_stock_traffic_the_smpc_rear_bound_makes_the_ev_follow_instead_of_pumping() -> None:
+    """Without the rear bound the SMPC closes in on the car ahead, the FMPC refuses it and
+    the failsafe brakes: full throttle and full braking in turn. With it the EV follows."""
+    from agents.episode import run_episode
+    from agents.metrics import episode_metrics
+
+    figures = {}
+    for rear in (False, True):
+        log = run_episode(f"{STOCK}:duration=16", "smpc_fmpc", 0, agent_config={"smpc_rear_bound": rear})
+        figures[rear] = episode_metrics(log)
+        assert not log.crashed and not log.offroad
+    print({k: (round(m["rms_jerk"], 1), round(m["failsafe_rate"], 2)) for k, m in figures.items()})
+    assert figures[True]["rms_jerk"] < 0.5 * figures[False]["rms_jerk"]
+    assert figures[True]["failsafe_rate"] < figures[False]["failsafe_rate"]
+    assert figures[True]["invariant_violations"] == 0
