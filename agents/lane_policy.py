@@ -8,8 +8,9 @@
 With ``headway`` > 0 (not in the thesis), rule 1 also fires for a TV slower than the
 reference speed within ``occupied_ahead + headway * v_EV``, and the target lane must then
 be a neighbour that offers more speed: its nearest TV within that reach is faster than
-the blocker by ``speed_gain``, or there is none. Our FMPC's terminal set keeps the EV a stopping distance
-behind a TV that may brake hard, beyond the thesis' 20 m at highway speeds.
+the blocker by ``speed_gain``, or there is none. The reason: our FMPC's terminal set keeps
+the EV a stopping distance behind a TV that may brake hard, beyond the thesis' 20 m at
+highway speeds, so rule 1 alone never fires in such traffic.
 """
 
 from __future__ import annotations
