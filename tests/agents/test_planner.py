@@ -76,13 +76,8 @@ def test_blocked_lanes_make_smpc_infeasible_and_the_failsafe_is_applied() -> Non
     assert any(t["applied"] in ("failsafe", "failsafe_replan") for t in infeasible)
 
 
-def test_infeasible_fmpc_applies_the_stored_failsafe_input(monkeypatch) -> None:
-    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
-    agent = make_agent("smpc_fmpc", env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(5):
-        action, _ = agent.predict(obs)
-        obs, *_ = env.step(action)
+def test_infeasible_fmpc_applies_the_stored_failsafe_input(monkeypatch, planner_under_way) -> None:
+    env, agent, obs = planner_under_way
     assert agent.last_step_info["applied"] == "smpc"
     stored = agent.failsafe.copy()
     real_solve = agent.fmpc.solve

@@ -92,13 +92,8 @@ def test_the_qp_keeps_the_terminal_row() -> None:
     assert not qp.solve(*args, terminal_row=(slope, 10.0)).solved  # out of reach: infeasible, not raised
 
 
-def test_a_refused_smpc_input_replans_the_failsafe_from_x0(monkeypatch) -> None:
-    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
-    agent = make_agent("smpc_fmpc", env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(5):
-        action, _ = agent.predict(obs)
-        obs, *_ = env.step(action)
+def test_a_refused_smpc_input_replans_the_failsafe_from_x0(monkeypatch, planner_under_way) -> None:
+    env, agent, obs = planner_under_way
     real = agent._solve_fmpc
     plans: list[MPCSolution] = []
 
