@@ -60,7 +60,7 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     base = unwrap(env)
     # What the env says about its traffic (the stock adapter's `planner:`) sits between the
     # agent's YAML and the caller's overrides; explicit PlannerSettings are taken as they are.
-    traffic = dict(getattr(base, "planner_overrides", None) or {})
+    traffic = base.planner_overrides
     if isinstance(config, PlannerSettings):
         settings = config
     elif isinstance(config, Mapping):

@@ -155,15 +155,12 @@ class GridMPCAgent:
         grids = self._grids(tvs, smpc_guess, fmpc_guess, fmpc_offset=1)
         self._reach = _lateral_reach(grids, tvs)
         info.update(grid_ms=grids.grid_ms, hull_ms=grids.hull_ms)
-        rear = self._smpc_rear_bound(x0, smpc_guess, tvs, grids) if self.settings.smpc_rear_bound else None
-        smpc = self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, smpc_guess, rng=self.rng, rear_bound=rear)
+        smpc = self._solve_smpc(x0, grids, d_ref, v_ref, smpc_guess, tvs)
         own_lane = self._lane_centre(float(x0[2]))
         if not smpc.feasible and self.settings.keep_lane_retry and d_ref != own_lane:
             # The lane change the lane policy asks for has no room yet: plan to keep the lane
             # (on the same regions) rather than give the step to the failsafe.
-            keep_guess = cruise(self.model, x0, n_s, own_lane, v_ref)
-            rear = self._smpc_rear_bound(x0, keep_guess, tvs, grids) if self.settings.smpc_rear_bound else None
-            keep = self.smpc.solve(x0, grids.smpc_regions, own_lane, v_ref, keep_guess, rng=self.rng, rear_bound=rear)
+            keep = self._solve_smpc(x0, grids, own_lane, v_ref, cruise(self.model, x0, n_s, own_lane, v_ref), tvs)
             if keep.feasible:
                 smpc = keep
         fmpc: MPCSolution | None = None
@@ -179,19 +176,18 @@ class GridMPCAgent:
             s_end = _s_end(grids, tvs, 1)
             margin = self.settings.acceptance_margin
             fmpc = self._solve_fmpc(x1, grids.fmpc_regions, guess, tvs, s_end, float(x0[0]), margin)
-            terminal = self._terminal(x1, guess[0][-1], tvs, self._reach, s_end, float(x0[0]), margin)
-            # how far the guess ends outside the terminal set's s-range
-            end = guess[0][-1]
-            beyond = max(terminal.s_excess(end[0], end[1]), terminal.min_s - end[0])
-            if not fmpc.feasible and beyond > self.settings.regions.rear_margin:
-                # The regions follow the guess, which ends too far ahead for the terminal set
-                # (a TV started to cut in): try once more around a plan that brakes into it.
-                braking = self._braking_rollout(x1, n_f, terminal)
-                retry = self._grids(tvs, smpc_guess, braking, fmpc_offset=1)
-                fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end, float(x0[0]), margin)
-                grids = grids._replace(
-                    fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions
-                )
+            if not fmpc.feasible:
+                end = guess[0][-1]
+                terminal = self._terminal(x1, end, tvs, self._reach, s_end, float(x0[0]), margin)
+                if max(terminal.s_excess(end[0], end[1]), terminal.min_s - end[0]) > self.settings.regions.rear_margin:
+                    # The regions follow the guess, which ends too far outside the terminal set's
+                    # s-range (a TV started to cut in): once more around a plan that brakes into it.
+                    braking = self._braking_rollout(x1, n_f, terminal)
+                    retry = self._grids(tvs, smpc_guess, braking, fmpc_offset=1)
+                    fmpc = self._solve_fmpc(x1, retry.fmpc_regions, braking, tvs, s_end, float(x0[0]), margin)
+                    grids = grids._replace(
+                        fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions
+                    )
             if fmpc.feasible:
                 applied, u = "smpc", smpc.u[0]
                 self._store_failsafe(fmpc)
@@ -207,6 +203,11 @@ class GridMPCAgent:
         return np.clip(u, self.model.u_min, self.model.u_max)
 
     # --- helpers ---------------------------------------------------------------------------
+    def _solve_smpc(self, x0, grids: PlannerGrids, d_ref: float, v_ref: float, guess, tvs) -> MPCSolution:
+        """The SMPC on this step's regions, with its rear bound if ``smpc_rear_bound``."""
+        rear = self._smpc_rear_bound(x0, guess, tvs, grids) if self.settings.smpc_rear_bound else None
+        return self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, guess, rng=self.rng, rear_bound=rear)
+
     def _smpc_rear_bound(self, x0, guess, tvs, grids: PlannerGrids) -> tuple[float, float]:
         """(c, b) of s_N + c v_N <= b: the SMPC's last state can still stop behind the TVs the
         FMPC's terminal set holds it behind, by the stopping distance's tangent at the guess's
@@ -226,8 +227,8 @@ class GridMPCAgent:
         warm-started by the stored failsafe (else the terminal law), then, if that fails, by
         a braking plan into the terminal set: the regions follow the guess, and a state too
         close behind a car needs a plan that drops back. Otherwise the stored failsafe
-        (thesis 3.6.1)."""
-        if self.mode != "smpc_fmpc" or not self.settings.replan_failsafe:
+        (thesis 3.6.1). Only SMPC + FMPC comes here."""
+        if not self.settings.replan_failsafe:
             return self._fallback(x0, tvs)
         n = self.settings.horizon_fmpc
         reach, guess = self._reach, self._failsafe_rollout(x0, 0, tvs)
@@ -433,7 +434,7 @@ class GridMPCAgent:
                 closing = v - w
                 meets = closing * b_tv / (b_ev - b_tv) <= w
                 lost = np.where(meets, closing**2 / (2.0 * (b_ev - b_tv)), stops)
-                return np.where(closing > 0, np.maximum(lost, 0.0), 0.0 * lost)
+                return np.where(closing > 0, np.maximum(lost, 0.0), 0.0)
             # b_EV <= b_TV: a faster EV loses the difference of the stopping distances; a slower
             # one keeps its speed until the TV slows to it, gaining (w - v)^2 / (2 b_TV), then
             # brakes less hard than the TV does.

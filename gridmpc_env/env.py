@@ -64,6 +64,9 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         actual = self.config.tv_behaviour.actual_tv_model(self.config.tv_model)
         self.actual_tv_dynamics = TVDynamics.from_config(actual, self.config.dt)
         """What the simulated TVs follow: the modelled dynamics unless the stress key scales them."""
+        self.planner_overrides: dict[str, Any] = {}
+        """Planner settings this env's traffic calls for (``agents.make_agent`` puts them
+        between the agent's YAML and the caller's overrides); ours need none."""
         self.actions = ActionMapper(self.config.ego)
         self.observer = ObservationBuilder(self.config, self.geometry)
         self.action_space = ActionMapper.space()

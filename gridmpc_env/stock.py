@@ -244,9 +244,7 @@ class StockHighwayEnv(GridMPCHighwayEnv):
             build(EstimatorSettings, data.get("estimator"), "estimator"), lanes, LANE_WIDTH
         )
         self.observation_space = self.observer.space()  # type: ignore[assignment]
-        self.planner_overrides: dict[str, Any] = dict(data.get("planner") or {})
-        """Planner settings for this traffic (checked by ``agents.make_agent``, which puts
-        them between the agent's YAML and the caller's overrides)."""
+        self.planner_overrides = dict(data.get("planner") or {})  # checked by agents.make_agent
 
     @staticmethod
     def _check_action_ranges(config: EnvConfig, action: Mapping[str, Any]) -> None:
