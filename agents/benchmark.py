@@ -30,21 +30,22 @@ from scipy import stats
 from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name
 from agents.atomic import write_text_atomic
 from agents.episode import run_episode
-from agents.metrics import METRICS, episode_metrics
+from agents.metrics import LABELS, METRICS, episode_metrics
 from gridmpc_env import load_scenario
 from gridmpc_env._validation import build, check
-from gridmpc_env.families import ScenarioFamily, is_family, load_family
+from gridmpc_env.families import ScenarioFamily, expand_families, is_family, load_family, parse_family
 from gridmpc_env.registration import check_scenario, make_env
 from gridmpc_env.scenarios import read_yaml, resolve_config
 from gridmpc_env.stock import is_stock, stock_variant
 
 EXECUTORS = ("local", "ray")
-BINARY_METRICS = ("collision", "offroad")
+BINARY_METRICS = ("collision", "collision_at_fault", "offroad")
 """Per-episode 0/1 outcomes: their interval is Wilson's score interval, not the t interval."""
 KEY = ("scenario", "agent", "episode")
-VARIANT = ("lanes", "curvature", "ego_model", "tvs")
-"""What an episode drove: for a family (``family:<name>``) its seed's draw."""
-COLUMNS = (*KEY, "seed", "status", "error", *VARIANT, *METRICS)
+VARIANT = ("lanes", "curvature", "ego_model", "tvs", "tv_behaviour")
+"""What an episode drove (for a family, ``family:<name>``, its seed's draw): lanes, road
+curvature [1/m], EV model, number of TVs, how they drove."""
+COLUMNS = (*KEY, "seed", "status", "error", *VARIANT, *METRICS, *LABELS)
 
 
 @dataclass(frozen=True)
@@ -124,16 +125,18 @@ def run_job(job: Job) -> dict[str, Any]:
         scenario, overrides = job.scenario, None
         if is_family(job.scenario):
             family = load_family(job.scenario)
-            scenario, overrides = family.base, family.sample(job.seed)
-            row.update(ScenarioFamily.describe(overrides))
+            behaviour = parse_family(job.scenario)[1]
+            scenario, overrides = family.base, family.sample(job.seed, behaviour)
+            row.update(ScenarioFamily.describe(overrides), tv_behaviour=behaviour or "")
         elif is_stock(job.scenario):
             row.update(stock_variant(job.scenario))
         else:
             row.update(_variant(load_scenario(job.scenario)))
         log = run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides)
-        row.update(status="ok", error="", **episode_metrics(log))
+        row.update(tvs=len(log.tv_sizes), status="ok", error="", **episode_metrics(log))
     except Exception as err:  # a crashed episode is data, not a crash of the run
         row.update(status="error", error=f"{type(err).__name__}: {err}", **{m: math.nan for m in METRICS})
+        row.update(dict.fromkeys(LABELS, ""))
     return row
 
 
@@ -188,7 +191,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
         ok = [r for r in group if r["status"] == "ok"]
         entry: dict[str, Any] = {"episodes": len(group), "errors": len(group) - len(ok)}
         for metric in METRICS:
-            values = np.array([float(r[metric]) for r in ok], dtype=float)
+            values = np.array([_number(r.get(metric)) for r in ok], dtype=float)
             values = values[np.isfinite(values)]
             if values.size == 0:
                 entry[metric] = {"mean": math.nan, "ci95": math.nan, "n": 0}
@@ -201,6 +204,11 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
             entry[metric] = {"mean": mean, "ci95": half, "low": low, "high": high, "n": int(values.size)}
         summary[name] = entry
     return summary
+
+
+def _number(value: Any) -> float:
+    """A CSV cell as a number (empty or missing: NaN)."""
+    return math.nan if value in ("", None) else float(value)
 
 
 def summary_markdown(summary: dict[str, dict[str, Any]]) -> str:
@@ -335,16 +343,16 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     suite = load_suite(args.suite) if args.suite else Suite()
     split = lambda text: [x.strip() for x in text.split(",") if x.strip()]  # noqa: E731
-    scenarios = split(args.scenarios) if args.scenarios else list(suite.scenarios)
+    named = split(args.scenarios) if args.scenarios else list(suite.scenarios)
     agents = split(args.agents) if args.agents else list(suite.agents)
     args.seed = suite.seed if args.seed is None else args.seed
     args.workers = suite.workers if args.workers is None else args.workers
-    if not scenarios or not agents:
+    if not named or not agents:
         raise UserError("give at least one scenario and one agent (--suite, or --scenarios and --agents)")
     if args.episodes is not None and args.episodes <= 0:
         raise UserError(f"--episodes must be > 0, got {args.episodes}")
-    counts = suite.episode_counts()
-    args.episodes = args.episodes or {sc: counts.get(sc, suite.episodes) for sc in scenarios}
+    scenarios, per_scenario = _expand(named, suite)
+    args.episodes = args.episodes or per_scenario
     if args.workers <= 0:
         raise UserError(f"--workers must be > 0, got {args.workers}")
     if args.executor not in EXECUTORS:
@@ -359,10 +367,8 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     for agent in agents:
         check_agent_name(agent)
     for scenario in scenarios:
-        if is_family(scenario):
-            load_family(scenario)  # raises naming the family or the bad key
-            continue
-        check_scenario(scenario)  # a ConfigError (a ValueError: exit 2) names the problem
+        if not is_family(scenario):
+            check_scenario(scenario)  # a ConfigError (a ValueError: exit 2) names the problem
     _check_models(scenarios, agents)
     out = Path(args.out)
     try:
@@ -373,6 +379,21 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     except OSError as err:
         raise UserError(f"cannot write to output folder '{out}': {err.strerror}") from None
     return scenarios, agents, out
+
+
+def _expand(named: Sequence[str], suite: Suite) -> tuple[list[str], dict[str, int]]:
+    """The scenarios to run, with every family that sweeps TV behaviours written out once
+    per behaviour, and the episodes of each (a family's count goes to each behaviour)."""
+    for scenario in named:
+        if is_family(scenario):
+            load_family(scenario)  # raises naming the family, the option or the bad key
+    counts = suite.episode_counts()
+    scenarios, per_scenario = [], {}
+    for name in named:
+        for scenario in expand_families([name]):
+            scenarios.append(scenario)
+            per_scenario[scenario] = counts.get(name, suite.episodes)
+    return scenarios, per_scenario
 
 
 def _absolute_model(agent: str) -> str:

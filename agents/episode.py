@@ -12,6 +12,7 @@ import numpy as np
 from agents import make_agent
 from gridmpc_env.env import unwrap
 from gridmpc_env.registration import make_env
+from gridmpc_env.safety import Fallback, SafetyMonitor, Verdict
 
 
 @dataclass
@@ -40,6 +41,15 @@ class EpisodeLog:
     """The EV's reference speed [m/s]."""
     dt: float = 0.2
     """Sampling time [s]."""
+    monitor: list[Verdict] = field(default_factory=list)
+    """The safety monitor's verdict on the fallback committed at each step (empty where
+    the env has no monitor: highway-env's stock traffic)."""
+    distances: list[tuple[float, float]] = field(default_factory=list)
+    """(smallest body distance [m], smallest TTC [s]) over each step's sub-steps."""
+    contact: dict[str, Any] | None = None
+    """The first contact and its at-fault classification (``gridmpc_env.safety.Contact``)."""
+    redraws: dict[str, int] = field(default_factory=dict)
+    """Draws redone at reset: invalid placements, starts without a safe fallback."""
 
     def array(self, name: str) -> np.ndarray:
         return np.array(getattr(self, name))
@@ -71,6 +81,9 @@ def run_episode(
         road=(base.geometry.lanes, base.geometry.lane_width), input_names=base.actions.names,
         reference_speed=base.config.ego.reference_speed, dt=base.config.dt,
     )  # fmt: skip
+    log.redraws = dict(info.get("redraws", {}))
+    monitor = SafetyMonitor(base) if base.SAFETY_MONITOR else None
+    brake = -float(base.config.ego.accel[0])
     done = False
     while not done:
         start = time.perf_counter()
@@ -81,13 +94,24 @@ def run_episode(
         if not keep_grids:
             for key in _HEAVY:
                 step.pop(key, None)
+        physical = base.actions.to_physical(action)
+        committed = step.pop("fallback", None)
+        if monitor is not None:
+            fallback = (
+                Fallback(np.asarray(committed["inputs"], dtype=float), float(committed["brake"]))
+                if committed is not None
+                else Fallback.braking(physical, brake)  # no fallback of its own: full braking in its lane
+            )
+            log.monitor.append(monitor.check(fallback))
         log.time.append(info["time"])
         log.ego.append(obs["ego"].astype(float))
         log.tvs.append(info["tv_true_states"].copy())
-        log.inputs.append(base.actions.to_physical(action))
+        log.inputs.append(physical)
         log.steps.append(step)
         obs, _, terminated, truncated, info = env.step(action)
+        log.distances.append((float(info.get("min_distance", np.inf)), float(info.get("min_ttc", np.inf))))
         done = terminated or truncated
     log.crashed, log.offroad = bool(info["crashed"]), bool(info["offroad"])
+    log.contact = info.get("contact")
     env.close()
     return log

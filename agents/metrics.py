@@ -2,45 +2,64 @@
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 
 from agents.episode import EpisodeLog
 
 METRICS = (
-    "collision", "rear_collision", "offroad", "distance", "mean_speed", "mean_speed_error", "tvs_overtaken",
-    "tv_lane_changes", "min_gap", "min_ttc",
+    "collision", "collision_at_fault", "collision_delta_v", "offroad", "distance", "mean_speed", "mean_speed_error",
+    "tvs_overtaken", "tv_lane_changes", "min_gap", "min_distance", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
-    "invariant_violations",
+    "emergency_rate", "uncertified_steps", "monitor_violations", "first_violation_time",
+    "start_redraws", "placement_redraws",
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
 )  # fmt: skip
-"""Column names, in order; rates are fractions of the steps, NaN where not applicable."""
-FALLBACKS = ("failsafe_replan", "failsafe", "terminal_law")
+"""Numeric columns, in order; rates are fractions of the steps, NaN where not applicable."""
+LABELS = ("collision_kind", "first_violation")
+"""Text columns: the kind of the collision (``gridmpc_env.safety.KINDS``, empty if none)
+and the monitor's first violation in one line (empty if none)."""
+FALLBACKS = ("failsafe_replan", "failsafe", "terminal_law", "emergency")
 """``applied`` values of a step whose SMPC input was not applied (``failsafe_rate``)."""
 
 
-def episode_metrics(log: EpisodeLog) -> dict[str, float]:
-    """Safety, efficiency, comfort and compute figures of one episode.
+def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
+    """Safety, efficiency, comfort and compute figures of one episode (and its labels).
 
-    - ``rear_collision``: the collision came from behind: the nearest TV at the last step
-      is behind the EV's centre and faster (a TV ran into the EV; our TVs do not react to
-      the EV, and the thesis' safe set, 3.3, bounds the EV only by TVs ahead).
-    - ``min_gap``: smallest bumper-to-bumper distance to a TV that overlaps the EV laterally [m]
-      (negative: the bodies overlap).
-    - ``min_ttc``: smallest time to collision with such a TV ahead that the EV closes on [s].
+    - ``collision_at_fault``, ``collision_kind``, ``collision_delta_v``: the env's at-fault
+      classification of the contact (``gridmpc_env.safety.contact``, after nuPlan's) and
+      nuPlan's collision energy [m/s].
+    - ``min_gap``: smallest bumper-to-bumper distance to a TV that overlaps the EV laterally,
+      from the centres at the decision steps [m] (negative: the bodies overlap).
+    - ``min_distance``: smallest distance between the EV's and any TV's rectangle at any
+      integration sub-step [m] (0: contact); ``min_ttc``: smallest time until the rectangles
+      touch if every vehicle kept its velocity, from the same geometry [s].
     - ``tvs_overtaken``: TVs that started ahead of the EV's centre and ended behind it.
     - ``tv_lane_changes``: TVs whose d moved by more than 1 m (they changed, or began to change, lane).
     - ``rms_lateral_rate``: RMS rate of the second input (a_d or steering) [unit / s].
-    - ``invariant_violations``: SMPC + FMPC steps without a certified failsafe (no FMPC has
-      succeeded yet in the episode); NaN for other agents.
+    - ``uncertified_steps``: SMPC + FMPC steps before any failsafe was certified in the
+      episode (no FMPC has succeeded yet); NaN for other agents. It cannot see a stored
+      failsafe that has gone stale: that is what the monitor is for.
+    - ``monitor_violations``: steps at which the fallback the agent committed to (full
+      braking in its lane for agents without one) could hit a TV it would be blamed for
+      (``gridmpc_env.safety.monitor``); ``first_violation_time`` [s] of the first.
+    - ``emergency_rate``: steps on emergency braking (no valid failsafe); NaN for other agents.
+    - ``start_redraws`` / ``placement_redraws``: draws redone at reset (start without a safe
+      fallback / invalid placement).
     """
     reference_speed, dt = log.reference_speed, log.dt
     ego = log.array("ego")
     tvs = np.array(log.tvs)  # (T, n_tv, 4): s, v_s, d, v_d
     inputs = log.array("inputs")
     speed = ego[:, 4]
-    out: dict[str, float] = {
+    contact = log.contact or {}
+    out: dict[str, Any] = {
         "collision": float(log.crashed),
-        "rear_collision": _rear_collision(log, ego, tvs),
+        "collision_at_fault": float(bool(contact.get("at_fault", False))),
+        "collision_kind": str(contact.get("kind", "")),
+        "collision_delta_v": float(contact.get("delta_v", math.nan)),
         "offroad": float(log.offroad),
         "distance": float(ego[-1, 0] - ego[0, 0]),
         "mean_speed": float(speed.mean()),
@@ -51,15 +70,11 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
         lateral = np.abs(ego[:, None, 1] - tvs[:, :, 2]) < (log.ev_size[1] + sizes[None, :, 1]) / 2
         ds = tvs[:, :, 0] - ego[:, None, 0]
         gap = np.abs(ds) - (log.ev_size[0] + sizes[None, :, 0]) / 2
-        closing = ego[:, None, 2] - tvs[:, :, 1]  # > 0: the EV is faster
-        ahead = lateral & (ds > 0) & (closing > 1e-6)
-        ttc = np.where(ahead, np.maximum(gap, 0.0) / np.where(closing > 1e-6, closing, 1.0), np.inf)
-        out["min_gap"] = float(gap[lateral].min()) if lateral.any() else float("nan")
-        out["min_ttc"] = float(ttc.min()) if np.isfinite(ttc).any() else float("nan")
+        out["min_gap"] = float(gap[lateral].min()) if lateral.any() else math.nan
         out["tvs_overtaken"] = float(np.sum((ds[0] > 0) & (ds[-1] < 0)))
         out["tv_lane_changes"] = float(np.sum(np.abs(tvs[-1, :, 2] - tvs[0, :, 2]) > 1.0))
     else:
-        out.update(min_gap=float("nan"), min_ttc=float("nan"), tvs_overtaken=0.0, tv_lane_changes=0.0)
+        out.update(min_gap=math.nan, tvs_overtaken=0.0, tv_lane_changes=0.0)
     accel = inputs[:, 0]
     jerk = np.diff(accel) / dt if len(accel) > 1 else np.zeros(1)
     rate = np.diff(inputs[:, 1]) / dt if len(accel) > 1 else np.zeros(1)
@@ -74,22 +89,43 @@ def episode_metrics(log: EpisodeLog) -> dict[str, float]:
     applied = log.applied
     invariant = [s["invariant_holds"] for s in steps if s.get("invariant_holds") is not None]
     ms = np.array([s["total_ms"] for s in steps if "total_ms" in s])
+    steps_n = max(len(applied), 1)
     out.update(
-        smpc_feasible_rate=float(np.mean(smpc)) if smpc else float("nan"),
-        fmpc_feasible_rate=float(np.mean(fmpc)) if fmpc else float("nan"),
-        failsafe_rate=float(sum(a in FALLBACKS for a in applied) / max(len(applied), 1)) if smpc else float("nan"),
-        invariant_violations=float(invariant.count(False)) if invariant else float("nan"),
-        planner_ms_p50=float(np.median(ms)) if ms.size else float("nan"),
-        planner_ms_p95=float(np.percentile(ms, 95)) if ms.size else float("nan"),
-        planner_ms_max=float(ms.max()) if ms.size else float("nan"),
+        smpc_feasible_rate=float(np.mean(smpc)) if smpc else math.nan,
+        fmpc_feasible_rate=float(np.mean(fmpc)) if fmpc else math.nan,
+        failsafe_rate=float(sum(a in FALLBACKS for a in applied) / steps_n) if smpc else math.nan,
+        emergency_rate=float(applied.count("emergency") / steps_n) if smpc else math.nan,
+        uncertified_steps=float(invariant.count(False)) if invariant else math.nan,
+        planner_ms_p50=float(np.median(ms)) if ms.size else math.nan,
+        planner_ms_p95=float(np.percentile(ms, 95)) if ms.size else math.nan,
+        planner_ms_max=float(ms.max()) if ms.size else math.nan,
+        start_redraws=float(log.redraws.get("start", 0)),
+        placement_redraws=float(log.redraws.get("placement", 0)),
     )  # fmt: skip
-    return {name: out[name] for name in METRICS}
+    out.update(_body_figures(log))
+    out.update(_monitor_figures(log))
+    return {name: out[name] for name in (*METRICS, *LABELS)}
 
 
-def _rear_collision(log: EpisodeLog, ego: np.ndarray, tvs: np.ndarray) -> float:
-    if not log.crashed or not tvs.size:
-        return 0.0
-    ds = tvs[-1, :, 0] - ego[-1, 0]
-    dd = tvs[-1, :, 2] - ego[-1, 1]
-    nearest = int(np.argmin(np.hypot(ds, dd)))
-    return float(ds[nearest] < 0 and tvs[-1, nearest, 1] > ego[-1, 2])
+def _body_figures(log: EpisodeLog) -> dict[str, float]:
+    """Smallest body distance and TTC over the episode (NaN if no TV ever came near)."""
+    if not log.distances:
+        return {"min_distance": math.nan, "min_ttc": math.nan}
+    distance, ttc = (float(np.min(column)) for column in zip(*log.distances, strict=True))
+    return {"min_distance": distance if math.isfinite(distance) else math.nan,
+            "min_ttc": ttc if math.isfinite(ttc) else math.nan}  # fmt: skip
+
+
+def _monitor_figures(log: EpisodeLog) -> dict[str, Any]:
+    """Steps with a monitor violation, the time of the first and its one-line description."""
+    if not log.monitor:
+        return {"monitor_violations": math.nan, "first_violation_time": math.nan, "first_violation": ""}
+    bad = [k for k, verdict in enumerate(log.monitor) if not verdict.safe]
+    if not bad:
+        return {"monitor_violations": 0.0, "first_violation_time": math.nan, "first_violation": ""}
+    k = bad[0]
+    v = log.monitor[k]
+    applied = log.steps[k].get("applied", "") if k < len(log.steps) else ""
+    text = (f"t={log.time[k]:.1f}s tv={v.tv} {v.kind} {'seen' if v.seen else 'unseen'} gap={v.gap:.1f}m "
+            f"v_tv={v.tv_speed:.1f}m/s v_ev={log.ego[k][4]:.1f}m/s hit_in={v.time:.1f}s applied={applied}")  # fmt: skip
+    return {"monitor_violations": float(len(bad)), "first_violation_time": float(log.time[k]), "first_violation": text}

@@ -196,11 +196,20 @@ class GridMPCAgent:
         else:
             applied, u = self._replan_or_fallback(x0, tvs, smpc_guess)
         self.previous_smpc = smpc if smpc.feasible else None
+        u = np.clip(u, self.model.u_min, self.model.u_max)
         info.update(self._step_info(smpc, fmpc, applied, grids))
+        info["fallback"] = self._committed(u)
         info["total_ms"] = (time.perf_counter() - t_start) * 1e3
         self.last_step_info = info
         self.steps += 1
-        return np.clip(u, self.model.u_min, self.model.u_max)
+        return u
+
+    def _committed(self, u: np.ndarray) -> dict[str, Any]:
+        """The fallback this step commits to, for the env's safety monitor: ``u`` now, the
+        stored failsafe (SMPC alone: its own plan) after it, then the terminal law, which
+        brakes in the lane at up to ``terminal_brake``."""
+        stored = self.failsafe if self.failsafe is not None else np.zeros((0, 2))
+        return {"inputs": np.vstack([u[None], stored]), "brake": self.terminal_brake}
 
     # --- helpers ---------------------------------------------------------------------------
     def _solve_smpc(self, x0, grids: PlannerGrids, d_ref: float, v_ref: float, guess, tvs) -> MPCSolution:

@@ -22,13 +22,15 @@ class ConfigError(ValueError):
     """A configuration value is missing, unknown, of the wrong type or out of range."""
 
 
-def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
+def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "", *, fixed: Mapping[str, Any] | None = None) -> T:
     """Instantiate the dataclass ``cls`` from ``data``, validating every key.
 
     Args:
         cls: a (frozen) dataclass type whose fields carry the defaults.
         data: overrides; keys not in ``cls`` raise :class:`ConfigError`.
         path: dotted prefix used in error messages (e.g. ``"road"``).
+        fixed: values of fields that are not config keys (``metadata={"config": False}``),
+            passed to the constructor as they are.
 
     Example:
         >>> from dataclasses import dataclass
@@ -43,11 +45,12 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path or 'config'}: expected a mapping, got {type(data).__name__}")
     hints = get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+    names = [f.name for f in dataclasses.fields(cls) if f.metadata.get("config", True)]  # type: ignore[arg-type]
     for key in data:
         if key not in names:
             raise ConfigError(f"unknown config key '{_join(path, str(key))}' (valid keys: {', '.join(names)})")
     kwargs = {key: coerce(hints[key], value, _join(path, key)) for key, value in data.items()}
+    kwargs.update(fixed or {})
     try:
         return cls(**kwargs)
     except ConfigError as err:
@@ -66,6 +69,10 @@ def coerce(hint: Any, value: Any, path: str) -> Any:
         return value
     if origin is tuple:
         return _coerce_tuple(hint, value, path)
+    if origin is dict:  # a free-form section, validated by its owner (e.g. a family's scenario)
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{path}: expected a mapping, got {value!r}")
+        return dict(value)
     if dataclasses.is_dataclass(hint):
         if isinstance(value, hint):  # type: ignore[arg-type]
             return value

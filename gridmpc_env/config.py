@@ -11,18 +11,33 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
+import numpy as np
+
+from gridmpc_env import draws, placement
 from gridmpc_env._validation import as_dict, build, check, check_interval
 from gridmpc_env.grid.settings import GridSettings
+from gridmpc_env.tv_config import (
+    EventConfig,
+    QueueConfig,
+    RandomTrafficConfig,
+    TVConfig,
+    lc_target_lane,
+)
+
+__all__ = [  # the TV sections live in tv_config; importable from here as before
+    "EgoConfig",
+    "EnvConfig",
+    "EventConfig",
+    "QueueConfig",
+    "RandomTrafficConfig",
+    "RoadConfig",
+    "TVBehaviourConfig",
+    "TVConfig",
+    "TVModelConfig",
+    "lc_target_lane",
+]
 
 EgoModel = Literal["point_mass", "bicycle"]
-
-
-def lc_target_lane(lane: int, direction: str, lanes: int) -> int | None:
-    """Lane a TV in ``lane`` changes to (``direction``: left / right / auto), or None."""
-    if direction == "auto":
-        direction = "left" if lane + 1 < lanes else "right"
-    target = lane + 1 if direction == "left" else lane - 1
-    return target if 0 <= target < lanes else None
 
 
 @dataclass(frozen=True)
@@ -113,45 +128,6 @@ class EgoConfig:
 
 
 @dataclass(frozen=True)
-class TVConfig:
-    """One target vehicle (TV): initial state (road frame) and maneuvers (Tables 4.1-4.3)."""
-
-    s: float = 40.0
-    """Initial position along the road [m]."""
-    d: float = 1.75
-    """Initial lateral position, positive left [m]; its lane is the LK target."""
-    speed: float = 27.0
-    """Initial longitudinal velocity v_s [m/s]."""
-    lateral_speed: float = 0.0
-    """Initial lateral velocity v_d [m/s]."""
-    reference_speed: float | None = None
-    """Speed the TV's LQR tracks [m/s]; None = the initial speed."""
-    length: float = 5.0
-    """Vehicle length [m]."""
-    width: float = 2.0
-    """Vehicle width [m]."""
-    p_lk: float = 1.0
-    """Probability of lane keeping that the EV is told [-]."""
-    p_lc: float = 0.0
-    """Probability of a lane change that the EV is told [-]; p_lk + p_lc = 1."""
-    maneuver: Literal["lk", "lc", "most_likely", "sampled"] = "most_likely"
-    """Maneuver the TV actually drives: fixed, the most likely one, or drawn from p."""
-    maneuver_start: float = 0.0
-    """Time at which the actual maneuver starts [s]; the TV keeps its lane before."""
-    lc_direction: Literal["left", "right", "auto"] = "auto"
-    """Target lane of LC: the lane to the left / right; auto = left if it exists."""
-
-    def __post_init__(self) -> None:
-        check(self.length > 0, "length", f"must be > 0 m, got {self.length}")
-        check(self.width > 0, "width", f"must be > 0 m, got {self.width}")
-        check(0 <= self.p_lk <= 1, "p_lk", f"must lie in [0, 1], got {self.p_lk}")
-        check(0 <= self.p_lc <= 1, "p_lc", f"must lie in [0, 1], got {self.p_lc}")
-        check(abs(self.p_lk + self.p_lc - 1) < 1e-6, "p_lc", f"p_lk + p_lc must be 1, got {self.p_lk + self.p_lc}")
-        check(self.maneuver_start >= 0, "maneuver_start", f"must be >= 0 s, got {self.maneuver_start}")
-        check(self.speed >= 0, "speed", f"must be >= 0 m/s, got {self.speed}")
-
-
-@dataclass(frozen=True)
 class LQRWeights:
     """Weights of the TV's discrete LQR (eq. 2.12-2.13); the gains are computed from them."""
 
@@ -232,6 +208,10 @@ class TVBehaviourConfig:
     beside the EV, as highway-env's IDM / MOBIL vehicles do: a TV brakes (within its
     ``tv_model.accel`` bound) for the vehicle ahead of it, and starts its lane change only
     once the MOBIL safety criterion holds in the target lane. Off: TVs ignore the EV."""
+    interact: bool = False
+    """TVs that ignore the EV (``responsible: false``) still follow the TVs ahead of them
+    (IDM) and give way to them (MOBIL's gap check): the non-reactive traffic of the hard
+    families. Off (and not responsible): TVs see nothing, as the thesis' TV model."""
     time_gap: float = 1.5
     """IDM desired time gap T [s] (highway-env's ``IDMVehicle.TIME_WANTED``)."""
     distance: float = 5.0
@@ -273,35 +253,6 @@ class TVBehaviourConfig:
             lateral_speed=scale(model.lateral_speed),
             noise_std=scale(model.noise_std),
         )
-
-
-@dataclass(frozen=True)
-class RandomTrafficConfig:
-    """Seeded random TVs drawn at every reset (the ``random_*`` scenarios)."""
-
-    count: tuple[int, int] = (1, 4)
-    """Inclusive range of the number of TVs [-]."""
-    s_ahead: tuple[float, float] = (25.0, 200.0)
-    """Range of the TVs' initial distance ahead of the EV centre [m]."""
-    speed: tuple[float, float] = (22.0, 28.0)
-    """Range of the TVs' speeds [m/s]."""
-    p_lc: tuple[float, float] = (0.0, 0.4)
-    """Range of the LC probability the EV is told [-]."""
-    maneuver_start: tuple[float, float] = (0.0, 10.0)
-    """Range of the start time of the actual (sampled) maneuver [s]."""
-    min_gap: float = 15.0
-    """Minimum bumper gap between two vehicles at reset [m]."""
-
-    def __post_init__(self) -> None:
-        check(1 <= self.count[0] <= self.count[1], "count", f"must be 1 <= low <= high, got {self.count}")
-        check_interval(self.s_ahead, "s_ahead")
-        check_interval(self.speed, "speed", strict=False)
-        check(self.speed[0] >= 0, "speed", f"must be >= 0 m/s, got {self.speed}")
-        check_interval(self.p_lc, "p_lc", strict=False)
-        check(self.p_lc[0] >= 0 and self.p_lc[1] <= 1, "p_lc", f"must lie in [0, 1], got {self.p_lc}")
-        check_interval(self.maneuver_start, "maneuver_start", strict=False)
-        check(self.maneuver_start[0] >= 0, "maneuver_start", f"must be >= 0 s, got {self.maneuver_start}")
-        check(self.min_gap >= 0, "min_gap", f"must be >= 0 m, got {self.min_gap}")
 
 
 @dataclass(frozen=True)
@@ -371,14 +322,25 @@ class EnvConfig:
     road: RoadConfig = field(default_factory=RoadConfig)
     ego: EgoConfig = field(default_factory=EgoConfig)
     tvs: tuple[TVConfig, ...] = ()
-    """Fixed TVs; empty when ``traffic`` draws them."""
+    """Scripted TVs (fixed, or placed relative to the EV per episode), with their events."""
+    queues: tuple[QueueConfig, ...] = ()
+    """Queues of TVs following each other; their TVs come after ``tvs`` in the slots."""
     traffic: RandomTrafficConfig | None = field(default_factory=RandomTrafficConfig)
-    """Random TVs drawn at each reset; null for the fixed scenarios."""
+    """Random TVs drawn at each reset around the scripted ones (after them in the slots);
+    null for none."""
     tv_model: TVModelConfig = field(default_factory=TVModelConfig)
     tv_behaviour: TVBehaviourConfig = field(default_factory=TVBehaviourConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
+    start_check: bool = False
+    """Redraw an episode whose start already has no safe fallback: full braking in the
+    lane from the first state violates the safety monitor (``gridmpc_env.safety``), so
+    no driver could be sure to avoid a collision it would be blamed for. The env counts
+    the redraws (``info['start_redraws']``)."""
+    draws: tuple[draws.Draw, ...] = field(default=(), compare=False, metadata={"config": False})
+    """The fields drawn per episode (ranges and choices, :mod:`gridmpc_env.draws`); the
+    other fields hold their representative (lowest) values until :meth:`episode`."""
 
     def __post_init__(self) -> None:
         check(self.duration > 0, "duration", f"must be > 0 s, got {self.duration}")
@@ -389,8 +351,7 @@ class EnvConfig:
             "simulation_frequency",
             f"must be a multiple of policy_frequency ({self.policy_frequency}), got {self.simulation_frequency}",
         )
-        check(not (self.tvs and self.traffic), "traffic", "set either 'tvs' or 'traffic', not both")
-        n_max = len(self.tvs) if self.traffic is None else self.traffic.count[1]
+        n_max = self.max_tv_count
         check(
             n_max <= self.observation.max_tvs,
             "observation.max_tvs",
@@ -406,13 +367,41 @@ class EnvConfig:
             "ego.reference_lane",
             f"must be < lanes ({self.road.lanes}), got {self.ego.reference_lane}",
         )
-
+        drawn = {d.path[1] for d in self.draws if d.path[0] == "tvs"}
         for i, tv in enumerate(self.tvs):
-            self._check_tv(i, tv)
+            self._check_events(f"tvs[{i}].events", tv.events)
+            if not (tv.placed_per_episode or i in drawn):
+                self._check_tv(i, tv)  # else checked on each episode's draw (episode())
+        for i, queue in enumerate(self.queues):
+            self._check_events(f"queues[{i}].lead_events", queue.lead_events)
+            if isinstance(queue.lane, int):
+                check(queue.lane < self.road.lanes, f"queues[{i}].lane", f"must be < lanes ({self.road.lanes})")
+
+    @property
+    def max_tv_count(self) -> int:
+        """The most TVs an episode of this config holds (at its current values) [-]."""
+        traffic = 0 if self.traffic is None else self.traffic.count[1]
+        return len(self.tvs) + sum(q.count for q in self.queues) + traffic
+
+    def _check_events(self, key: str, events: tuple[EventConfig, ...]) -> None:
+        brake = -self.tv_model.accel[0]
+        for j, event in enumerate(events):
+            where = f"{key}[{j}]"
+            if event.decel is not None:
+                check(event.decel <= brake + 1e-9, f"{where}.decel",
+                      f"must be within the TV model's bound ({brake} m/s^2), got {event.decel}")  # fmt: skip
+            if event.speed is not None:
+                top = self.tv_model.speed_bounds[1]
+                check(event.speed <= top, f"{where}.speed", f"must be within tv_model.speed_bounds (<= {top})")
+            if event.lane is not None:
+                check(event.lane < self.road.lanes, f"{where}.lane", f"must be < lanes ({self.road.lanes})")
 
     def _check_tv(self, i: int, tv: TVConfig) -> None:
         key = f"tvs[{i}]"
         half_w = tv.width / 2
+        if isinstance(tv.lane, int):
+            check(tv.lane < self.road.lanes, f"{key}.lane", f"must be < lanes ({self.road.lanes}), got {tv.lane}")
+            tv = replace(tv, d=(tv.lane + 0.5) * self.road.lane_width, lane=None)
         check(
             half_w <= tv.d <= self.road.width - half_w,
             f"{key}.d",
@@ -443,9 +432,50 @@ class EnvConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None) -> EnvConfig:
-        """Validated config from a (partial) mapping; unknown keys raise naming the key."""
-        return build(cls, data)
+        """Validated config from a (partial) mapping; unknown keys raise naming the key.
+
+        Ranges and choices (:mod:`gridmpc_env.draws`) are validated at both ends and kept
+        in :attr:`draws`; the config holds their low ends until :meth:`episode` draws them.
+        """
+        data = dict(data or {})
+        found = draws.extract(data, DRAWABLE_SECTIONS)
+        if not found:
+            return build(cls, data)
+        fixed = {"draws": found}
+        build(cls, draws.substitute(data, {d.path: d.high() for d in found}), fixed=fixed)
+        return build(cls, draws.substitute(data, {d.path: d.low() for d in found}), fixed=fixed)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict (round-trips through :meth:`from_dict`)."""
-        return as_dict(self)
+        """Plain dict with the ranges and choices as written (round-trips through :meth:`from_dict`)."""
+        data = as_dict(self)
+        data.pop("draws", None)
+        return draws.substitute(data, {d.path: d.written for d in self.draws})
+
+    @property
+    def per_episode(self) -> bool:
+        """Whether episodes differ in their scripted part (draws, relative placement, queues)."""
+        return bool(self.draws or self.queues) or any(tv.placed_per_episode for tv in self.tvs)
+
+    def episode(self, rng: np.random.Generator) -> EnvConfig:
+        """The concrete config of one episode: every draw taken from ``rng`` (in a fixed
+        order), TVs placed relative to the EV, queues expanded into TVs. A config with
+        nothing to draw is returned as it is and takes nothing from ``rng``.
+
+        Raises:
+            ConfigError: the draw is invalid (a TV off the road or overlapping another,
+                a lane that does not exist), naming the key; the env redraws.
+        """
+        if not self.per_episode:
+            return self
+        data = as_dict(self)
+        data.pop("draws", None)
+        data = draws.apply(data, self.draws, rng)
+        return build(EnvConfig, placement.place(data, rng))
+
+
+DRAWABLE_SECTIONS: dict[str, tuple[type, tuple[str, ...] | None]] = {
+    "ego": (EgoConfig, draws.EGO_DRAWABLE),
+    "tvs": (TVConfig, None),
+    "queues": (QueueConfig, None),
+}
+"""Where a scenario may hold ranges and choices: the EV's start, scripted TVs, queues."""

@@ -14,7 +14,7 @@ import numpy as np
 from highway_env import utils as hw_utils
 from highway_env.road.road import Road
 
-from gridmpc_env._validation import deep_merge
+from gridmpc_env._validation import ConfigError, deep_merge
 from gridmpc_env.actions import ActionMapper, validate_action
 from gridmpc_env.config import EnvConfig, TVConfig
 from gridmpc_env.grid import GridWindow
@@ -22,9 +22,14 @@ from gridmpc_env.observation import ObservationBuilder
 from gridmpc_env.rendering import Renderer
 from gridmpc_env.reward import reward_terms
 from gridmpc_env.road import RoadGeometry
+from gridmpc_env.safety import Contact, ContactTracker, Fallback, SafetyMonitor
+from gridmpc_env.safety.contact import pose
 from gridmpc_env.scenarios import load_scenario, sample_traffic
 from gridmpc_env.tv_model import TVDynamics
 from gridmpc_env.vehicles import EgoBicycle, EgoPointMass, RoadFrameVehicle, TargetVehicle
+
+MAX_REDRAWS = 200
+"""Draws tried at a reset before the scenario is reported as unplaceable."""
 
 
 class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -45,6 +50,8 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 5}  # noqa: RUF012 (gymnasium API)
+    SAFETY_MONITOR = True
+    """Whether ``gridmpc_env.safety.SafetyMonitor`` can judge this env (its TVs follow our model)."""
 
     def __init__(
         self,
@@ -53,7 +60,10 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
-        self.config = self._resolve_config(config, scenario)
+        self.scenario = self._resolve_config(config, scenario)
+        """The config as given: ranges and choices undrawn (:mod:`gridmpc_env.draws`)."""
+        self.config = self.scenario
+        """This episode's concrete config (drawn at every reset); the scenario's before."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -81,6 +91,12 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._measured = np.zeros((0, 4))
         self._crashed = False
         self._offroad = False
+        self.contacts = ContactTracker(self.geometry.lane_width)
+        self.contact: Contact | None = None
+        """The episode's first contact with its at-fault classification (None: none)."""
+        self.redraws = {"placement": 0, "start": 0}
+        """This episode's redraws at reset: invalid placements, and starts the monitor
+        finds without a safe fallback (``start_check``)."""
 
     @staticmethod
     def _resolve_config(config: Mapping[str, Any] | EnvConfig | None, scenario: str | None) -> EnvConfig:
@@ -97,14 +113,49 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         super().reset(seed=seed)
         self.time = 0.0
         self._crashed = self._offroad = False
-        cfg = self.config
+        self.contacts = ContactTracker(self.geometry.lane_width)
+        self.contact = None
+        self._start_episode()
+        obs = self._observe()
+        info = self._info()
+        info["redraws"] = dict(self.redraws)
+        return obs, info
+
+    def _start_episode(self) -> None:
+        """Draw this episode's config and place its vehicles; redraw (and count) a draw that
+        is invalid (a TV off the road or on another one) or, with ``start_check``, one
+        whose start already has no safe fallback."""
+        self.redraws = {"placement": 0, "start": 0}
+        error: Exception | None = None
+        for _ in range(MAX_REDRAWS):
+            try:
+                self.config = self.scenario.episode(self.np_random)
+            except ConfigError as err:
+                self.redraws["placement"] += 1
+                error = err
+                continue
+            self._place_vehicles(self.config)
+            if self.config.start_check and not self.start_is_safe():
+                self.redraws["start"] += 1
+                error = RuntimeError("every draw started without a safe fallback (start_check)")
+                continue
+            return
+        raise ConfigError(f"no valid episode in {MAX_REDRAWS} draws; the last: {error}")
+
+    def _place_vehicles(self, cfg: EnvConfig) -> None:
         ego_cls = EgoPointMass if cfg.ego.model == "point_mass" else EgoBicycle
         self.ego = ego_cls(self.road, self.geometry, cfg.ego)
-        tv_configs = cfg.tvs if cfg.traffic is None else sample_traffic(cfg.traffic, cfg, self.geometry, self.np_random)
+        tv_configs = cfg.tvs
+        if cfg.traffic is not None:
+            tv_configs += sample_traffic(cfg.traffic, cfg, self.geometry, self.np_random, cfg.tvs)
         self.tvs = [self._make_tv(i, tv) for i, tv in enumerate(tv_configs)]
         self.road.vehicles = [self.ego, *self.tvs]
-        obs = self._observe()
-        return obs, self._info()
+
+    def start_is_safe(self) -> bool:
+        """Whether full braking in the lane from now keeps the EV clear of every collision
+        it would be blamed for (the safety monitor)."""
+        brake = -float(self.config.ego.accel[0])
+        return SafetyMonitor(self).check(Fallback.braking(None, brake)).safe
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if not hasattr(self, "ego"):
@@ -112,12 +163,22 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         normalized = validate_action(action)
         self.ego.act(self.actions.to_physical(normalized))
         for tv in self.tvs:
-            tv.decide(self.time, self.np_random, self.road.vehicles)
+            tv.decide(self.time, self.np_random, self.road.vehicles, self.ego)
         dt_sub = 1.0 / self.config.simulation_frequency
-        for _ in range(self.config.substeps):
+        self.contacts.reset_step()
+        for k in range(self.config.substeps):
+            before = [pose(self.ego), *(pose(tv) for tv in self.tvs)]
             for vehicle in self.road.vehicles:
                 vehicle.step(dt_sub)
-            self._crashed = self._crashed or self._ego_collides()
+            now = self.time + (k + 1) * dt_sub
+            self.contacts.measure(now, self.ego, self.tvs)
+            if not self._crashed:
+                hit = self._ego_collides()
+                if hit is not None:
+                    self._crashed = True
+                    self.contact = self.contacts.classify(
+                        now, self.ego, self.tvs[hit], hit, (before[0], before[hit + 1])
+                    )
         self.time += self.config.dt
         self._offroad = self._ego_offroad()
         obs = self._observe()
@@ -144,7 +205,7 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     def _make_tv(self, index: int, tv: TVConfig) -> TargetVehicle:
         maneuver = tv.maneuver
         if maneuver == "most_likely":
-            maneuver = "lk" if tv.p_lk >= tv.p_lc else "lc"
+            maneuver = "lk" if tv.told_p_lk >= tv.p_lc else "lc"
         elif maneuver == "sampled":
             maneuver = "lc" if self.np_random.random() < tv.p_lc else "lk"
         return TargetVehicle(
@@ -156,18 +217,19 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         obs, self.window = self.observer.observe(self.ego, self.tvs, self._measured)
         return obs
 
-    def _ego_collides(self) -> bool:
+    def _ego_collides(self) -> int | None:
+        """Index of a TV whose rectangle intersects the EV's (highway-env's test), or None."""
         ego = self.ego
         polygon = None
-        for tv in self.tvs:
+        for index, tv in enumerate(self.tvs):
             reach = (tv.diagonal + ego.diagonal) / 2
             if abs(tv.s - ego.s) > reach or abs(tv.d - ego.d) > reach:
                 continue  # too far apart to touch: skip the exact rectangle test
             polygon = ego.polygon() if polygon is None else polygon
             if hw_utils.are_polygons_intersecting(polygon, tv.polygon(), np.zeros(2), np.zeros(2))[0]:
                 ego.crashed = tv.crashed = True
-                return True
-        return False
+                return index
+        return None
 
     def _ego_d(self) -> float:
         """The EV's lateral position d in the road frame [m]."""
@@ -202,6 +264,9 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "tv_true_states": np.array([tv.state for tv in self.tvs]).reshape(len(self.tvs), 4),
             "tv_maneuvers": [tv.maneuver_at(self.time) for tv in self.tvs],
             "grid": self.window.as_info(),
+            "min_distance": self.contacts.min_distance,
+            "min_ttc": self.contacts.min_ttc,
+            "contact": None if self.contact is None else self.contact._asdict(),
         }
 
 

@@ -101,7 +101,7 @@ class ObservationBuilder:
             if seen:
                 s, vs, d, vd = state
                 lc_d = self.geometry.lane_centre(tv.lc_lane)
-                table[tv.index] = (1.0, s, vs, d, vd, tv.LENGTH, tv.WIDTH, tv.config.p_lk, tv.config.p_lc, lc_d)
+                table[tv.index] = (1.0, s, vs, d, vd, tv.LENGTH, tv.WIDTH, tv.config.told_p_lk, tv.config.p_lc, lc_d)
         window = window_around(ego.s, self.grid, self.geometry.width)
         occupancy = self.occupancy(window, table)
         return {"ego": ego_vec, "tvs": table, "occupancy": occupancy}, window

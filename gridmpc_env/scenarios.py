@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -104,32 +104,41 @@ LC_DURATION = 8.0
 
 
 def sample_traffic(
-    traffic: RandomTrafficConfig, config: EnvConfig, geometry: RoadGeometry, rng: np.random.Generator
+    traffic: RandomTrafficConfig,
+    config: EnvConfig,
+    geometry: RoadGeometry,
+    rng: np.random.Generator,
+    scripted: Sequence[TVConfig] = (),
 ) -> tuple[TVConfig, ...]:
     """Draw TVs for one episode: count, lanes, gaps, speeds, probabilities, maneuvers.
 
-    TVs start on lane centres ahead of the EV, at least ``min_gap`` apart (bumper to
-    bumper) from every vehicle in the same lane. TVs sharing a lane share its speed,
-    and the actual maneuver is drawn from the told probabilities, so TVs sometimes take
-    their low-probability maneuver. Our TVs do not see each other (each follows its own
-    LQR), so a draw in which two TVs would meet during the episode is redrawn; after
-    many failures the count is lowered.
+    TVs start on lane centres around the EV, at least ``min_gap`` apart (bumper to
+    bumper) from every vehicle in the same lane, the ``scripted`` TVs included. TVs
+    sharing a lane share its speed, and the actual maneuver is drawn from the told
+    probabilities, so TVs sometimes take their low-probability maneuver. TVs that do not
+    see each other follow their own LQR, so with ``reject_meeting`` a draw in which two
+    random TVs would meet during the episode is redrawn; after many failures the count is
+    lowered.
     """
     count = int(rng.integers(traffic.count[0], traffic.count[1] + 1))
+    if count == 0:
+        return ()
     for attempt in range(400):
-        n = max(traffic.count[0], count - attempt // 100)
-        tvs = _draw_tvs(n, traffic, config, geometry, rng)
-        if tvs is not None and not _tvs_meet(tvs, geometry, config.duration):
+        n = max(traffic.count[0], count - attempt // 100, 1)
+        tvs = _draw_tvs(n, traffic, config, geometry, rng, scripted)
+        if tvs is not None and not (traffic.reject_meeting and _tvs_meet(tvs, geometry, config.duration)):
             return tvs
     raise RuntimeError(f"could not place {count} non-conflicting TVs; widen traffic.s_ahead or lower traffic.count")
 
 
 def _draw_tvs(
-    count: int, traffic: RandomTrafficConfig, config: EnvConfig, geometry: RoadGeometry, rng: np.random.Generator
-) -> tuple[TVConfig, ...] | None:
+    count: int, traffic: RandomTrafficConfig, config: EnvConfig, geometry: RoadGeometry, rng: np.random.Generator,
+    scripted: Sequence[TVConfig] = (),
+) -> tuple[TVConfig, ...] | None:  # fmt: skip
     ego = config.ego
     lane_speed = rng.uniform(*traffic.speed, size=geometry.lanes)
     placed: list[tuple[float, int, float]] = [(ego.s, geometry.lane_index(ego.d), ego.length)]
+    placed += [(tv.s, geometry.lane_index(tv.d), tv.length) for tv in scripted]
     tvs: list[TVConfig] = []
     length = 5.0
     for _ in range(50 * count):  # rejection sampling of non-overlapping starts
@@ -137,12 +146,13 @@ def _draw_tvs(
             return tuple(tvs)
         lane = int(rng.integers(geometry.lanes))
         s = ego.s + float(rng.uniform(*traffic.s_ahead))
-        if any(
+        if not 0.0 <= s <= geometry.length or any(
             lane == lane_o and abs(s - s_o) < traffic.min_gap + (length + length_o) / 2
             for s_o, lane_o, length_o in placed
         ):
             continue
-        can_change = lc_target_lane(lane, "auto", geometry.lanes) is not None
+        direction = _direction(traffic, lane, geometry.lanes, rng)
+        can_change = lc_target_lane(lane, direction, geometry.lanes) is not None
         p_lc = float(rng.uniform(*traffic.p_lc)) if can_change else 0.0
         placed.append((s, lane, length))
         tvs.append(
@@ -155,9 +165,18 @@ def _draw_tvs(
                 p_lc=p_lc,
                 maneuver="lc" if rng.random() < p_lc else "lk",
                 maneuver_start=float(rng.uniform(*traffic.maneuver_start)),
+                lc_direction=direction,  # type: ignore[arg-type]
             )
         )
     return tuple(tvs) if len(tvs) == count else None
+
+
+def _direction(traffic: RandomTrafficConfig, lane: int, lanes: int, rng: np.random.Generator) -> str:
+    """A random TV's LC direction: auto, or left / right at random among those that exist."""
+    if traffic.lc_direction == "auto":
+        return "auto"
+    options = [side for side, target in (("left", lane + 1), ("right", lane - 1)) if 0 <= target < lanes]
+    return options[int(rng.integers(len(options)))] if options else "auto"
 
 
 def _tvs_meet(tvs: tuple[TVConfig, ...], geometry: RoadGeometry, duration: float, margin: float = 3.0) -> bool:

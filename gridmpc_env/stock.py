@@ -172,7 +172,7 @@ class ManeuverEstimator:
 # --- the adapter ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _TVStub:
-    p_lk: float
+    told_p_lk: float
     p_lc: float
 
 
@@ -203,13 +203,16 @@ def stock_settings() -> dict[str, Any]:
 
 
 class StockHighwayEnv(GridMPCHighwayEnv):
-    """A stock highway-env env behind the ``gridmpc-highway-v0`` interface.
+    """A stock highway-env env behind the ``gridmpc-highway-v0`` interface. The safety
+    monitor and the at-fault classification need our TV model and are not run here.
 
     Args:
         scenario: a stock id with optional overrides (see the module docstring).
         settings: adapter config overrides merged on ``configs/stock/highway.yaml``.
         render_mode: passed to the stock env.
     """
+
+    SAFETY_MONITOR = False
 
     def __init__(
         self, scenario: str = "highway-v0", settings: Mapping[str, Any] | None = None, render_mode: str | None = None

@@ -13,8 +13,9 @@ from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
 from gridmpc_env import tv_rules
-from gridmpc_env.config import EgoConfig, TVBehaviourConfig, TVConfig, lc_target_lane
+from gridmpc_env.config import EgoConfig, EventConfig, TVBehaviourConfig, TVConfig, lc_target_lane
 from gridmpc_env.ev_models import bicycle_step, point_mass_step, slip_angle, speed_limited_accel
+from gridmpc_env.events import EventScript
 from gridmpc_env.road import RoadGeometry
 from gridmpc_env.tv_model import TVDynamics
 
@@ -22,6 +23,9 @@ EV_COLOR = (40, 90, 220)
 """Thesis blue for the EV (RGB)."""
 TV_COLORS = ((220, 50, 50), (255, 150, 30))
 """Thesis red and orange for the TVs, alternating (RGB)."""
+SLOW_SPEED = 5.0
+"""Below this speed along the road a point-mass vehicle's body turns only as far as its
+lateral speed over this speed [m/s] (the velocity course of a crawling car is noise)."""
 
 
 class RoadFrameVehicle(Vehicle):
@@ -51,9 +55,11 @@ class RoadFrameVehicle(Vehicle):
 
     @property
     def heading_error(self) -> float:
-        """Heading relative to the road tangent, phi [rad]."""
+        """Heading relative to the road tangent, phi [rad]: the course of the velocity, taken
+        at no less than SLOW_SPEED along the road, so that a car standing still (a noisy
+        LQR creeps at a few cm/s) does not turn its body across the lane."""
         v_s, v_d = self.road_velocity()
-        return float(np.arctan2(v_d, v_s)) if (v_s or v_d) else 0.0
+        return float(np.arctan2(v_d, max(v_s, SLOW_SPEED))) if v_d else 0.0
 
     def sync_world(self) -> None:
         """Mirror the road-frame pose into highway-env's position, heading and speed."""
@@ -152,10 +158,13 @@ class EgoBicycle(RoadFrameVehicle):
 
 
 class TargetVehicle(RoadFrameVehicle):
-    """A TV (eq. 2.11-2.13): LQR-driven point mass with LK / LC maneuvers.
+    """A TV (eq. 2.11-2.13): LQR-driven point mass with LK / LC maneuvers and scripted
+    events (``brake``, ``lane_change``, ``speed``; :mod:`gridmpc_env.events`).
 
     The acceleration is decided once per sampling period (the model is discrete at dt)
-    and held over the integration sub-steps, like the EV's input.
+    and held over the integration sub-steps, like the EV's input. Every event keeps the TV
+    within its model's bounds: braking is clipped like any input, and a lane change is the
+    LQR's, toward the new lane's centre.
     """
 
     def __init__(
@@ -175,14 +184,23 @@ class TargetVehicle(RoadFrameVehicle):
         self.actual_maneuver = actual_maneuver
         self.state = np.array([config.s, config.speed, config.d, config.lateral_speed])
         self.start_lane = geometry.lane_index(config.d)
-        target = lc_target_lane(self.start_lane, config.lc_direction, geometry.lanes)
-        self.lc_lane = target if target is not None else self.start_lane
+        self.home_lane = self.start_lane
+        """The lane the TV keeps (LK); a ``lane_change`` event moves it."""
+        self.lc_lane = self._told_target(self.start_lane)
         self.reference_speed = config.speed if config.reference_speed is None else config.reference_speed
         self.target_speed = self.reference_speed  # what highway-env's IDM / MOBIL assume of other vehicles
         self.accel = np.zeros(2)
         self.behaviour = behaviour if behaviour is not None else TVBehaviourConfig()
+        self.aware = self.behaviour.responsible or self.behaviour.interact or config.follow
+        """Whether the TV follows and gives way to others (all vehicles if responsible,
+        else the other TVs)."""
         self.lc_committed = False
-        """Responsible TVs: whether the lane change has passed the gap check and begun."""
+        """Aware TVs: whether the lane change has passed the gap check and begun."""
+        self.script = EventScript(config.events)
+        self.braking: tuple[float, float] | None = None
+        """An active ``brake`` event: (target speed [m/s], deceleration [m/s^2])."""
+        self.pending_lane: int | None = None
+        """A ``lane_change`` event's target lane, waiting for the gap check (aware TVs)."""
         self.color = TV_COLORS[index % len(TV_COLORS)]
         self.sync_world()
 
@@ -198,39 +216,101 @@ class TargetVehicle(RoadFrameVehicle):
         return float(self.state[1]), float(self.state[3])
 
     def maneuver_at(self, time: float) -> str:
-        """Maneuver driven at ``time`` [s]: LK until maneuver_start, then the actual one (a
-        responsible TV's lane change only once its gap check has passed)."""
-        if time < self.config.maneuver_start or (self.behaviour.responsible and not self.lc_committed):
+        """Maneuver driven at ``time`` [s]: LK until maneuver_start, then the actual one (an
+        aware TV's lane change only once its gap check has passed)."""
+        if time < self.config.maneuver_start or (self.aware and not self.lc_committed):
             return "lk"
         return self.actual_maneuver
 
     def reference(self, maneuver: str) -> np.ndarray:
         """xi_ref of a maneuver: target lane centre and reference speed (s is not tracked)."""
-        lane = self.lc_lane if maneuver == "lc" else self.start_lane
+        lane = self.lc_lane if maneuver == "lc" else self.home_lane
         return np.array([self.state[0], self.reference_speed, float(self.geometry.lane_centre(lane)), 0.0])
 
-    def decide(self, time: float, rng: np.random.Generator, others: Sequence[RoadFrameVehicle] = ()) -> None:
+    def decide(
+        self,
+        time: float,
+        rng: np.random.Generator,
+        others: Sequence[RoadFrameVehicle] = (),
+        ego: RoadFrameVehicle | None = None,
+    ) -> None:
         """Draw the noise and fix the acceleration for the coming sampling period.
 
-        ``others``: every vehicle on the road, for the responsible-driver rules (``tv_rules``).
+        ``others``: every vehicle on the road, for the rules of aware TVs (``tv_rules``);
+        ``ego``: the EV, for the events' ``within`` triggers and ``to: ego`` targets.
         """
         rules = self.behaviour
+        seen = self._seen(others)
         lane = self._lane_band(self.lc_lane)
-        if rules.responsible and not self.lc_committed and self.actual_maneuver == "lc":
+        if self.aware and not self.lc_committed and self.actual_maneuver == "lc":
             due = time >= self.config.maneuver_start
-            self.lc_committed = due and tv_rules.lane_change_is_safe(self, others, lane, rules)
+            self.lc_committed = due and tv_rules.lane_change_is_safe(self, seen, lane, rules)
+        self._run_events(time, ego)
+        if self.pending_lane is not None:
+            band = self._lane_band(self.pending_lane)
+            if not self.aware or tv_rules.lane_change_is_safe(self, seen, band, rules):
+                self.home_lane, self.pending_lane = self.pending_lane, None
+                self.lc_lane = self._told_target(self.home_lane)
         maneuver = self.maneuver_at(time)
         noise = self.dynamics.sample_noise(rng)
         self.accel = self.dynamics.control(self.state, self.reference(maneuver), noise)
-        if rules.responsible:
+        lower, upper = self.dynamics.input_bounds(self.state)
+        if self.braking is not None:
+            target, decel = self.braking
+            if self.state[1] <= target + 1e-6:
+                self.braking = None  # reached: the LQR holds the target speed from here
+            else:
+                wanted = max(-decel, (target - self.state[1]) / self.dynamics.dt)
+                self.accel[0] = float(np.clip(wanted + noise[0], lower[0], upper[0]))
+        if self.aware:
             # Follow whatever is ahead in the TV's own body band, and in the target lane
             # once the lane change has begun (IDM, braking within the model's bounds).
             low, high = self.d - self.WIDTH / 2, self.d + self.WIDTH / 2
             if maneuver == "lc":
                 low, high = min(low, lane[0]), max(high, lane[1])
-            cap = tv_rules.following_cap(self, others, (low, high), rules)
-            lower, _ = self.dynamics.input_bounds(self.state)
+            cap = tv_rules.following_cap(self, seen, (low, high), rules)
             self.accel[0] = max(min(self.accel[0], cap), lower[0])
+
+    def _seen(self, others: Sequence[RoadFrameVehicle]) -> Sequence[RoadFrameVehicle]:
+        """The vehicles the TV reacts to: all if responsible, the TVs if only aware of them."""
+        if self.behaviour.responsible:
+            return others
+        return [v for v in others if isinstance(v, TargetVehicle)] if self.aware else ()
+
+    def _run_events(self, time: float, ego: RoadFrameVehicle | None) -> None:
+        distance = np.inf
+        if ego is not None:
+            distance = abs(ego.s - self.s) - (ego.LENGTH + self.LENGTH) / 2
+        for event in self.script.fire(time, distance):
+            if event.kind == "speed":
+                self.reference_speed = self.target_speed = float(event.speed or 0.0)
+                self.braking = None
+            elif event.kind == "brake":
+                target = float(event.speed or 0.0)
+                decel = -float(self.dynamics.u_min[0]) if event.decel is None else float(event.decel)
+                self.braking = (target, decel)
+                self.reference_speed = self.target_speed = target
+            else:
+                self.pending_lane = self._event_lane(event, ego)
+                self.actual_maneuver = "lk"  # the scripted lane change replaces the drawn maneuver
+
+    def _event_lane(self, event: EventConfig, ego: RoadFrameVehicle | None) -> int | None:
+        """The target lane of a lane_change event now (None: stay)."""
+        lanes = self.geometry.lanes
+        if event.lane is not None:
+            target = event.lane
+        elif event.to == "start":
+            target = self.start_lane
+        elif event.to == "ego":
+            target = self.geometry.lane_index(ego.d) if ego is not None else self.home_lane
+        else:
+            target = self.home_lane + (1 if event.to == "left" else -1)
+        return target if 0 <= target < lanes and target != self.home_lane else None
+
+    def _told_target(self, lane: int) -> int:
+        """The LC target lane the EV is told of, from ``lane``."""
+        target = lc_target_lane(lane, self.config.lc_direction, self.geometry.lanes)
+        return target if target is not None else lane
 
     def _lane_band(self, lane: int) -> tuple[float, float]:
         centre, half = float(self.geometry.lane_centre(lane)), self.geometry.lane_width / 2

@@ -68,7 +68,7 @@ def aggregate(rows: list[dict[str, Any]], factors: Sequence[float]) -> dict[str,
                 points.append({
                     "factor": factor, **collision_rate(group),
                     "collisions": int(sum(r["collision"] > 0 for r in group)),
-                    "from_behind": int(sum(r["rear_collision"] > 0 for r in group)),
+                    "from_behind": int(sum(r["collision_kind"] == "from_behind" for r in group)),
                     "offroad": int(sum(r["offroad"] > 0 for r in group)),
                     "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),
                     "mean_speed": float(np.mean([r["mean_speed"] for r in group])),

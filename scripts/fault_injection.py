@@ -48,7 +48,7 @@ def aggregate(rows: list[dict[str, Any]], rates: Sequence[float]) -> dict[str, l
             points.append({
                 "fault_rate": rate, **collision_rate(group),
                 "offroad": int(sum(r["offroad"] for r in group)),
-                "invariant_violations": int(np.nansum([r["invariant_violations"] for r in group])),
+                "uncertified_steps": int(np.nansum([r["uncertified_steps"] for r in group])),
                 "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),
                 "steps_with_injected_fault": int(sum(r["injected_steps"] for r in group)),
                 "mean_speed": float(np.mean([r["mean_speed"] for r in group])),
@@ -103,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for p in points:
             print(f"  rate {p['fault_rate']:<5g} collisions {p['collision_rate']:.2f} [{p['collision_low']:.2f}, "
                   f"{p['collision_high']:.2f}]  off road {p['offroad']}  invariant violations "
-                  f"{p['invariant_violations']}  failsafe {p['failsafe_rate']:.3f}  injected steps "
+                  f"{p['uncertified_steps']}  failsafe {p['failsafe_rate']:.3f}  injected steps "
                   f"{p['steps_with_injected_fault']}  speed {p['mean_speed']:.2f}")  # fmt: skip
     return 0
 

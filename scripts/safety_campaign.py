@@ -43,19 +43,19 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     ok = [r for r in rows if r["status"] == "ok"]
     mean = lambda key: sum(_num(r, key) for r in ok) / len(ok) if ok else math.nan  # noqa: E731
     fmpc = [_num(r, "fmpc_feasible_rate") for r in ok if math.isfinite(_num(r, "fmpc_feasible_rate"))]
-    invariant = [_num(r, "invariant_violations") for r in ok if math.isfinite(_num(r, "invariant_violations"))]
+    invariant = [_num(r, "uncertified_steps") for r in ok if math.isfinite(_num(r, "uncertified_steps"))]
     return {
         "episodes": len(rows),
         "errors": len(rows) - len(ok),
         "collisions": sum(_num(r, "collision") > 0 for r in ok),
-        "from_behind": sum(_num(r, "rear_collision") > 0 for r in ok),
+        "from_behind": sum(r.get("collision_kind") == "from_behind" for r in ok),
         "offroad": sum(_num(r, "offroad") > 0 for r in ok),
         "near_misses": sum(_num(r, "min_gap") < NEAR_GAP or _num(r, "min_ttc") < NEAR_TTC for r in ok),
         "failsafe_episodes": sum(_num(r, "failsafe_rate") > 0 for r in ok),
         "failsafe_rate": mean("failsafe_rate"),
         "smpc_feasible_rate": mean("smpc_feasible_rate"),
         "fmpc_feasible_rate": sum(fmpc) / len(fmpc) if fmpc else math.nan,
-        "invariant_violations": sum(invariant) if invariant else math.nan,
+        "uncertified_steps": sum(invariant) if invariant else math.nan,
         "mean_speed": mean("mean_speed"),
     }
 
@@ -68,7 +68,7 @@ def report(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
         for group in sorted({group_of(r) for r in mine}):
             table[agent][group] = tally([r for r in mine if group_of(r) == group])
     cols = ("episodes", "collisions", "from_behind", "offroad", "near_misses", "failsafe_episodes",
-            "smpc_feasible_rate", "fmpc_feasible_rate", "invariant_violations", "mean_speed")  # fmt: skip
+            "smpc_feasible_rate", "fmpc_feasible_rate", "uncertified_steps", "mean_speed")  # fmt: skip
     lines = ["| agent | part of the family | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
     for agent, groups in table.items():
         for group, t in groups.items():

@@ -178,7 +178,7 @@ def test_family_scenarios_vary_per_seed_and_are_recorded(tmp_path: Path, capsys)
     assert [r["status"] for r in rows] == ["ok", "ok"]
     assert (rows[0]["lanes"], rows[0]["ego_model"]) == ("2", "bicycle") and float(rows[0]["curvature"]) < 0
     assert (rows[1]["lanes"], rows[1]["ego_model"]) == ("4", "bicycle")
-    assert rows[0]["invariant_violations"] == "0.0"
+    assert rows[0]["uncertified_steps"] == "0.0"
     assert benchmark.main(["--scenarios", "family:nosuch", "--agents", "idm", "--out", str(tmp_path)]) == 2
     assert "unknown family 'nosuch'" in capsys.readouterr().err
     assert benchmark.main(["--scenarios", "family:safety", "--agents", "ppo", "--out", str(tmp_path)]) == 2

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from agents.episode import EpisodeLog, run_episode
-from agents.metrics import METRICS, episode_metrics
+from agents.metrics import LABELS, METRICS, episode_metrics
+from gridmpc_env.safety import Verdict
 
 
 def _log() -> EpisodeLog:
@@ -20,24 +21,30 @@ def _log() -> EpisodeLog:
         log.inputs.append(np.array([1.0 * k, 0.1 * k]))
         log.steps.append({"smpc_feasible": True, "fmpc_feasible": k != 1, "applied": "smpc" if k != 1 else "failsafe",
                           "total_ms": 2.0 + k, "invariant_holds": k != 2})  # fmt: skip
+        log.distances.append((15.0 - k, 2.6 + k))  # body distance [m], TTC [s] of the step
+        safe = k != 1
+        log.monitor.append(Verdict(True) if safe else Verdict(False, 0, 1.4, "front", True, 14.0, 25.0))
     return log
 
 
 def test_metrics_on_a_constructed_episode() -> None:
     m = episode_metrics(_log())
-    assert list(m) == list(METRICS)
+    assert list(m) == [*METRICS, *LABELS]
     assert m["distance"] == pytest.approx(12.0) and m["mean_speed"] == 30.0 and m["mean_speed_error"] == 0.0
     # bumper gap 20 - 5 = 15 at the start, shrinking by 1 m per step to 13 m
     assert m["min_gap"] == pytest.approx(13.0)
-    assert m["min_ttc"] == pytest.approx(13.0 / 5.0)
+    assert (m["min_distance"], m["min_ttc"]) == (13.0, 2.6)  # the smallest over the steps
     assert m["tvs_overtaken"] == 0.0 and m["tv_lane_changes"] == 0.0
     assert m["rms_accel"] == pytest.approx(np.sqrt((0 + 1 + 4) / 3))
     assert m["rms_jerk"] == pytest.approx(5.0)  # steps of 1 m/s^2 every 0.2 s
     assert m["rms_lateral_rate"] == pytest.approx(0.5)
     assert m["smpc_feasible_rate"] == 1.0 and m["fmpc_feasible_rate"] == pytest.approx(2 / 3)
     assert m["failsafe_rate"] == pytest.approx(1 / 3)
-    assert m["invariant_violations"] == 1.0
+    assert m["uncertified_steps"] == 1.0
     assert (m["planner_ms_p50"], m["planner_ms_max"]) == (3.0, 4.0)
+    assert (m["monitor_violations"], m["first_violation_time"]) == (1.0, 0.2)
+    assert m["first_violation"].startswith("t=0.2s tv=0 front seen gap=14.0m v_tv=25.0m/s v_ev=30.0m/s hit_in=1.4s")
+    assert m["collision"] == m["collision_at_fault"] == 0.0 and m["collision_kind"] == ""
 
 
 def test_metrics_of_a_real_episode() -> None:
@@ -45,7 +52,7 @@ def test_metrics_of_a_real_episode() -> None:
     m = episode_metrics(log)
     assert m["collision"] == 0.0 and m["tvs_overtaken"] == 1.0 and m["min_gap"] > 5.0
     assert m["tv_lane_changes"] == 0.0  # the thesis TV keeps its lane
-    assert m["invariant_violations"] == 0.0  # a failsafe existed at every step
+    assert m["uncertified_steps"] == 0.0  # a failsafe existed at every step
     assert 28.0 < m["mean_speed"] < 30.5 and m["planner_ms_p95"] >= m["planner_ms_p50"] > 0
 
 
@@ -54,9 +61,10 @@ def test_tv_lane_changes_counts_a_lane_change() -> None:
     assert episode_metrics(log)["tv_lane_changes"] == 1.0
 
 
-def test_a_tv_from_behind_is_told_apart() -> None:
+def test_the_contact_becomes_the_collision_columns() -> None:
     log = _log()
     log.crashed = True
-    assert episode_metrics(log)["rear_collision"] == 0.0  # the EV closed on the TV ahead
-    log.tvs = [np.array([[30.0 * 0.2 * k - 4.0, 35.0, 1.75, 0.0]]) for k in range(3)]
-    assert episode_metrics(log)["rear_collision"] == 1.0  # a faster TV 4 m behind
+    log.contact = {"tv": 0, "time": 0.4, "kind": "from_behind", "at_fault": False, "delta_v": 2.5}
+    m = episode_metrics(log)
+    assert (m["collision"], m["collision_at_fault"], m["collision_kind"], m["collision_delta_v"]) == (
+        1.0, 0.0, "from_behind", 2.5)  # fmt: skip

@@ -153,10 +153,10 @@ def test_faults_hit_only_their_target_and_the_invariant_is_counted() -> None:
     log = run_episode("thesis_linear_lk", "smpc_fmpc", 0, agent_config={"solver": {"fail_rate": 1.0,
                       "fault_target": "smpc"}})  # fmt: skip
     m = episode_metrics(log)
-    assert not log.crashed and "smpc" not in log.applied and m["invariant_violations"] == 0
+    assert not log.crashed and "smpc" not in log.applied and m["uncertified_steps"] == 0
     assert all(s["fmpc_feasible"] is None for s in log.steps[1:])  # no SMPC, so no FMPC after it
     # Every FMPC solve fails, the initial one too: no failsafe is ever certified.
     log = run_episode("thesis_linear_lk", "smpc_fmpc", 0, agent_config={"solver": {"fail_rate": 1.0,
                       "fault_target": "fmpc", "fault_kind": "timeout"}})  # fmt: skip
-    assert episode_metrics(log)["invariant_violations"] == len(log.steps)
+    assert episode_metrics(log)["uncertified_steps"] == len(log.steps)
     assert all("injected solver timeout" in s["fmpc_reason"] for s in log.steps if s["fmpc_feasible"] is False)

@@ -163,4 +163,4 @@ def test_in_stock_traffic_the_smpc_rear_bound_makes_the_ev_follow_instead_of_pum
     print({k: (round(m["rms_jerk"], 1), round(m["failsafe_rate"], 2)) for k, m in figures.items()})
     assert figures[True]["rms_jerk"] < 0.5 * figures[False]["rms_jerk"]
     assert figures[True]["failsafe_rate"] < figures[False]["failsafe_rate"]
-    assert figures[True]["invariant_violations"] == 0
+    assert figures[True]["uncertified_steps"] == 0

@@ -37,7 +37,7 @@ def _make(**config):
         ({"simulation_frequency": 7}, "simulation_frequency: must be a multiple of policy_frequency"),
         ({"observation": {"grid": {"cell_s": 0.3}}}, "observation.grid.cell_s: 1 / cell_s must be a whole number"),
         ({"observation": {"max_tvs": 0}}, "observation.max_tvs: must be >= 1"),
-        ({"traffic": {"count": [1, 4]}}, "traffic: set either 'tvs' or 'traffic'"),
+        ({"traffic": {"count": [1, 9]}}, "observation.max_tvs: must be >= the number of TVs (10)"),
         ({"tv_model": {"noise_std": [0.3, -1.0]}}, "tv_model.noise_std: must be >= 0"),
         ({"road": {"curvature": 0.1}}, "road.curvature"),
     ],
