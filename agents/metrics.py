@@ -10,7 +10,8 @@ import numpy as np
 from agents.episode import EpisodeLog
 
 METRICS = (
-    "collision", "collision_at_fault", "collision_delta_v", "offroad", "distance", "mean_speed", "mean_speed_error",
+    "collision", "collision_at_fault", "collision_time", "collision_delta_v", "offroad", "distance", "mean_speed",
+    "mean_speed_error",
     "tvs_overtaken", "tv_lane_changes", "min_gap", "min_distance", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
     "emergency_rate", "uncertified_steps", "monitor_violations", "first_violation_time",
@@ -28,9 +29,9 @@ FALLBACKS = ("failsafe_replan", "failsafe", "terminal_law", "emergency")
 def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
     """Safety, efficiency, comfort and compute figures of one episode (and its labels).
 
-    - ``collision_at_fault``, ``collision_kind``, ``collision_delta_v``: the env's at-fault
-      classification of the contact (``gridmpc_env.safety.contact``, after nuPlan's) and
-      nuPlan's collision energy [m/s].
+    - ``collision_at_fault``, ``collision_kind``, ``collision_time``, ``collision_delta_v``:
+      the env's at-fault classification of the contact (``gridmpc_env.safety.contact``,
+      after nuPlan's), when it happened [s] and nuPlan's collision energy [m/s].
     - ``min_gap``: smallest bumper-to-bumper distance to a TV that overlaps the EV laterally,
       from the centres at the decision steps [m] (negative: the bodies overlap).
     - ``min_distance``: smallest distance between the EV's and any TV's rectangle at any
@@ -59,6 +60,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
         "collision": float(log.crashed),
         "collision_at_fault": float(bool(contact.get("at_fault", False))),
         "collision_kind": str(contact.get("kind", "")),
+        "collision_time": float(contact.get("time", math.nan)),
         "collision_delta_v": float(contact.get("delta_v", math.nan)),
         "offroad": float(log.offroad),
         "distance": float(ego[-1, 0] - ego[0, 0]),
@@ -126,6 +128,9 @@ def _monitor_figures(log: EpisodeLog) -> dict[str, Any]:
     k = bad[0]
     v = log.monitor[k]
     applied = log.steps[k].get("applied", "") if k < len(log.steps) else ""
-    text = (f"t={log.time[k]:.1f}s tv={v.tv} {v.kind} {'seen' if v.seen else 'unseen'} gap={v.gap:.1f}m "
+    lane_width = log.road[1]
+    offset = abs(int(log.tvs[k][v.tv][2] // lane_width) - int(log.ego[k][1] // lane_width))
+    lane = ("same", "next")[offset] if offset < 2 else "far"
+    text = (f"t={log.time[k]:.1f}s tv={v.tv} {v.kind} {'seen' if v.seen else 'unseen'} lane={lane} gap={v.gap:.1f}m "
             f"v_tv={v.tv_speed:.1f}m/s v_ev={log.ego[k][4]:.1f}m/s hit_in={v.time:.1f}s applied={applied}")  # fmt: skip
     return {"monitor_violations": float(len(bad)), "first_violation_time": float(log.time[k]), "first_violation": text}

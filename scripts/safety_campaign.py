@@ -1,11 +1,12 @@
 """Safety campaign: the ``safety`` suite (SMPC alone and SMPC + FMPC on seeded episodes of
 the ``safety`` family), reported per part of the family.
 
-Per agent and per road kind (straight / curved), lane count and EV model: episodes,
-collisions, road departures, near misses (min bumper gap below NEAR_GAP or min TTC
-below NEAR_TTC), episodes with failsafe activations, SMPC and FMPC feasibility, and
-recursive-feasibility invariant violations (SMPC + FMPC steps with no certified
-failsafe). Writes the runner's files plus ``campaign.md`` / ``.json`` / ``.png``.
+Per agent and per road kind (straight / curved), lane count and EV model: episodes and
+errors (listed), collisions (at fault, from behind), road departures, near misses (the
+bodies closer than NEAR_GAP or a TTC below NEAR_TTC), episodes with failsafe activations,
+SMPC and FMPC feasibility, SMPC + FMPC steps before any certified failsafe, and episodes
+with safety-monitor violations. Writes the runner's files plus ``campaign.md`` / ``.json``
+/ ``.png``.
 
 Usage: ``python scripts/safety_campaign.py [--episodes 1000] [--workers 2] --out results/safety``
 """
@@ -19,19 +20,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents import benchmark
+from agents import benchmark, campaign_report
 from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
 
 NEAR_GAP = 2.0
-"""Near miss: smallest bumper gap to a laterally overlapping TV below this [m]."""
+"""Near miss: the smallest distance between the bodies below this [m]."""
+_num = campaign_report.number
 NEAR_TTC = 1.5
 """Near miss: smallest time-to-collision below this [s]."""
-
-
-def _num(row: dict[str, Any], key: str) -> float:
-    value = row.get(key, "")
-    return float(value) if value not in ("", None) else math.nan
 
 
 def group_of(row: dict[str, Any]) -> str:
@@ -40,22 +37,25 @@ def group_of(row: dict[str, Any]) -> str:
 
 
 def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-    ok = [r for r in rows if r["status"] == "ok"]
+    t = campaign_report.tally(rows)
+    ok = campaign_report.ok_rows(rows)
     mean = lambda key: sum(_num(r, key) for r in ok) / len(ok) if ok else math.nan  # noqa: E731
     fmpc = [_num(r, "fmpc_feasible_rate") for r in ok if math.isfinite(_num(r, "fmpc_feasible_rate"))]
-    invariant = [_num(r, "uncertified_steps") for r in ok if math.isfinite(_num(r, "uncertified_steps"))]
+    uncertified = [_num(r, "uncertified_steps") for r in ok if math.isfinite(_num(r, "uncertified_steps"))]
     return {
-        "episodes": len(rows),
-        "errors": len(rows) - len(ok),
-        "collisions": sum(_num(r, "collision") > 0 for r in ok),
-        "from_behind": sum(r.get("collision_kind") == "from_behind" for r in ok),
-        "offroad": sum(_num(r, "offroad") > 0 for r in ok),
-        "near_misses": sum(_num(r, "min_gap") < NEAR_GAP or _num(r, "min_ttc") < NEAR_TTC for r in ok),
+        "episodes": t["episodes"],
+        "errors": t["errors"],
+        "collisions": t["collisions"],
+        "at_fault": t["at_fault"],
+        "from_behind": t["kinds"]["from_behind"],
+        "offroad": t["offroad"],
+        "near_misses": sum(_num(r, "min_distance") < NEAR_GAP or _num(r, "min_ttc") < NEAR_TTC for r in ok),
         "failsafe_episodes": sum(_num(r, "failsafe_rate") > 0 for r in ok),
         "failsafe_rate": mean("failsafe_rate"),
         "smpc_feasible_rate": mean("smpc_feasible_rate"),
         "fmpc_feasible_rate": sum(fmpc) / len(fmpc) if fmpc else math.nan,
-        "uncertified_steps": sum(invariant) if invariant else math.nan,
+        "uncertified_steps": sum(uncertified) if uncertified else math.nan,
+        "violation_episodes": t["violation_episodes"],
         "mean_speed": mean("mean_speed"),
     }
 
@@ -67,19 +67,23 @@ def report(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
         table[agent] = {"all": tally(mine)}
         for group in sorted({group_of(r) for r in mine}):
             table[agent][group] = tally([r for r in mine if group_of(r) == group])
-    cols = ("episodes", "collisions", "from_behind", "offroad", "near_misses", "failsafe_episodes",
-            "smpc_feasible_rate", "fmpc_feasible_rate", "uncertified_steps", "mean_speed")  # fmt: skip
+    cols = ("episodes", "errors", "collisions", "at_fault", "from_behind", "offroad", "near_misses",
+            "failsafe_episodes", "smpc_feasible_rate", "fmpc_feasible_rate", "uncertified_steps",
+            "violation_episodes", "mean_speed")  # fmt: skip
     lines = ["| agent | part of the family | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
     for agent, groups in table.items():
         for group, t in groups.items():
             cells = [f"{t[c]:.3f}" if isinstance(t[c], float) else str(t[c]) for c in cols]
             name = f"**{group}**" if group == "all" else group
             lines.append(f"| {agent} | {name} | " + " | ".join(cells).replace("nan", "-") + " |")
-    legend = ("from_behind: collisions in which a faster TV from behind ran into the EV. "
-              f"Near miss: min bumper gap < {NEAR_GAP} m or min TTC < {NEAR_TTC} s. Rates are means over "
-              "episodes of per-step fractions; invariant violations count SMPC + FMPC steps without a "
-              "certified failsafe.")  # fmt: skip
-    return legend + "\n\n" + "\n".join(lines) + "\n", table
+    legend = ("at_fault: collisions the EV is to blame for (nuPlan's rule, gridmpc_env.safety.contact); "
+              "from_behind: a TV ran into the EV's rear. "
+              f"Near miss: the bodies came closer than {NEAR_GAP} m or the TTC fell below {NEAR_TTC} s. Rates are "
+              "means over episodes of per-step fractions; uncertified_steps counts SMPC + FMPC steps before any "
+              "failsafe was certified; violation_episodes, episodes with a safety-monitor violation.")  # fmt: skip
+    errored = campaign_report.errors(rows)
+    listing = f"\n\nErrored episodes: {len(errored)}.\n" + "".join(f"- {line}\n" for line in errored)
+    return legend + "\n\n" + "\n".join(lines) + "\n" + listing, table
 
 
 def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
@@ -108,7 +112,7 @@ def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
             highs.append(point["collision_high"] - rate)
         x = np.arange(len(groups)) + (j - (len(agents) - 1) / 2) * width
         axes[0].bar(x, rates, width, yerr=[lows, highs], capsize=2, label=agent)
-        for key, ax, limit in (("min_gap", axes[1], NEAR_GAP), ("min_ttc", axes[2], NEAR_TTC)):
+        for key, ax, limit in (("min_distance", axes[1], NEAR_GAP), ("min_ttc", axes[2], NEAR_TTC)):
             values = np.sort([_num(r, key) for r in ok if r["agent"] == agent and math.isfinite(_num(r, key))])
             if values.size:
                 ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", label=agent)
@@ -118,9 +122,9 @@ def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
     axes[1].set_xlim(left=0.0)  # contact (a gap <= 0) sits at 0
     axes[1].set(
         xscale="symlog",
-        xlabel="smallest bumper gap in the episode [m]",
+        xlabel="smallest distance between the bodies in the episode [m]",
         ylabel="share of episodes",
-        title=f"near misses: gap < {NEAR_GAP} m",
+        title=f"near misses: distance < {NEAR_GAP} m",
     )
     axes[2].set(
         xscale="log",

@@ -28,12 +28,12 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from gridmpc_env.safety.geometry import polygon_distance, time_to_contact
+from gridmpc_env.safety.geometry import distance_and_contact_time
 
 KINDS = ("rear_end", "cut_in", "side", "from_behind")
-CUT_IN_WINDOW = 5.0
+CUT_IN_WINDOW = 8.0
 """A TV that entered the EV's lateral band by its own motion this recently and is then hit
-from behind made a cut-in [s]."""
+from behind made a cut-in [s] (a lane change at the TV model's bounds takes 6-8 s)."""
 CUT_IN_SHIFT = 0.5
 """... and it must have moved across the road by at least this since it was apart [m]."""
 STOPPED_SPEED = 0.05
@@ -110,23 +110,39 @@ class ContactTracker:
         self.min_distance = self.min_ttc = math.inf
 
     def measure(self, time: float, ego: Body, tvs: Sequence[Body]) -> None:
-        """Body distances and TTC now, and the TVs' lateral band bookkeeping."""
+        """Body distances and TTC now, and the TVs' lateral band bookkeeping.
+
+        The exact rectangle tests run only where they can lower this step's minima: a body
+        distance is at least the centre distance less the two half diagonals, and a TTC at
+        least that lower bound over the closing speed.
+        """
         if not tvs:
             return
-        centres = np.array([tv.position for tv in tvs])
-        near = [int(i) for i in np.flatnonzero(np.linalg.norm(centres - ego.position, axis=1) < NEAR)]
-        if not near:
-            return
-        polygons = np.array([tvs[i].polygon()[:4] for i in near])
-        own = ego.polygon()[:4]
-        self.min_distance = min(self.min_distance, float(polygon_distance(own, polygons).min()))
-        velocities = np.array([tvs[i].velocity for i in near])
-        self.min_ttc = min(self.min_ttc, float(time_to_contact(own, polygons, ego.velocity, velocities).min()))
+        offsets = np.array([tv.position for tv in tvs]) - ego.position
+        centre = np.linalg.norm(offsets, axis=1)
+        radii = np.array([np.hypot(tv.LENGTH, tv.WIDTH) / 2 for tv in tvs]) + np.hypot(ego.LENGTH, ego.WIDTH) / 2
+        lower = np.maximum(centre - radii, 0.0)
+        near = centre < NEAR
+        velocities = np.array([tv.velocity for tv in tvs])
+        relative = velocities - ego.velocity  # of the TVs, seen from the EV
+        closing = np.maximum(-np.einsum("ij,ij->i", offsets, relative) / np.maximum(centre, 1e-9), 0.0)
+        ttc_lower = np.full(len(tvs), np.inf)
+        np.divide(lower, closing, out=ttc_lower, where=closing > 0)
+        nearest = float(centre[near].min(initial=np.inf))  # a body distance no larger than this exists
+        exact = [
+            int(i)
+            for i in np.flatnonzero(near & ((lower <= min(self.min_distance, nearest)) | (ttc_lower < self.min_ttc)))
+        ]
+        if exact:
+            polygons = np.array([tvs[i].polygon()[:4] for i in exact])
+            distance, ttc = distance_and_contact_time(ego.polygon()[:4], polygons, ego.velocity, velocities[exact])
+            self.min_distance = min(self.min_distance, float(distance.min()))
+            self.min_ttc = min(self.min_ttc, float(ttc.min()))
         _, d_ev, half_ev = pose(ego)
-        for i in near:
-            _, d, half = pose(tvs[i])
+        for i in np.flatnonzero(near):
+            _, d, half = pose(tvs[int(i)])
             if abs(d - d_ev) >= half + half_ev:
-                self.apart[i] = (time, d)
+                self.apart[int(i)] = (time, d)
 
     def classify(
         self, time: float, ego: Body, tv: Body, index: int, before: tuple[tuple[float, float, float], ...]

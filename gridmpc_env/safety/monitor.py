@@ -47,7 +47,7 @@ import numpy as np
 
 from gridmpc_env.ev_models import bicycle_step, point_mass_step, speed_limited_accel
 from gridmpc_env.safety import reach
-from gridmpc_env.safety.contact import STOPPED_SPEED, spans_lanes
+from gridmpc_env.safety.contact import STOPPED_SPEED
 from gridmpc_env.vehicles import SLOW_SPEED
 
 MAX_TIME = 60.0
@@ -147,27 +147,21 @@ class SafetyMonitor:
         ego_cfg = self.env.config.ego
         x = np.array(self.env.ego.state, dtype=float)
         bicycle = ego_cfg.model == "bicycle"
-        delta = float(self.env.ego.control[1]) if bicycle else 0.0
-        rows = [self._body(x, delta)]
+        states = [x]
         t_end = len(fallback.inputs) * self.env.config.dt + MAX_TIME
-        t = 0.0
         k = 0
         while True:
             if k < len(fallback.inputs):
                 u = np.asarray(fallback.inputs[k], dtype=float)
-            elif x[1] <= STOPPED_SPEED or t >= t_end:
+            elif x[1] <= STOPPED_SPEED or k * self.env.config.dt >= t_end:
                 break
             else:
                 u = np.array([-fallback.brake, hold_lane(x, ego_cfg, self.geometry)])
-            delta = float(u[1]) if bicycle else 0.0
             for _ in range(self.substeps):
                 x = self._step(x, u, bicycle)
-                t += self.dt_sub
-                rows.append(self._body(x, delta, t))
+                states.append(x)
             k += 1
-        table = np.array(rows)
-        t_, s, d, front, rear, half_d = (table[:, i] for i in range(6))
-        return EVPath(t_, s, d, front, rear, half_d, spans=table[:, 6] > 0.5)
+        return self._bodies(np.array(states))
 
     def _step(self, x: np.ndarray, u: np.ndarray, bicycle: bool) -> np.ndarray:
         """One sub-step as the env integrates the EV (``EgoPointMass`` / ``EgoBicycle``)."""
@@ -179,20 +173,23 @@ class SafetyMonitor:
         half = cfg.length / 2
         return bicycle_step(x, np.array([accel, float(u[1])]), self.dt_sub, kappa, half, half)
 
-    def _body(self, x: np.ndarray, delta: float, t: float = 0.0) -> tuple[float, ...]:
-        """(t, s, d, front, rear, half width across the road, spans two lanes) of the EV."""
+    def _bodies(self, states: np.ndarray) -> EVPath:
+        """The EV's body along the road at each state: its front and rear along s, its half
+        width across the road (the rectangle turned by its heading), whether it spans lanes."""
         cfg = self.env.config.ego
-        s, d = float(x[0]), float(x[2])
+        s, d = states[:, 0], states[:, 2]
         if cfg.model == "bicycle":
-            phi = float(x[3])
-        else:
-            phi = math.atan2(float(x[3]), max(float(x[1]), SLOW_SPEED)) if x[3] else 0.0
-        c, sn = abs(math.cos(phi)), abs(math.sin(phi))
-        scale = 1.0 / (1.0 - float(self.geometry.curvature(s)) * d)
+            phi = states[:, 3]
+        else:  # the point mass's body follows its velocity (RoadFrameVehicle.heading_error)
+            phi = np.where(states[:, 3] != 0.0, np.arctan2(states[:, 3], np.maximum(states[:, 1], SLOW_SPEED)), 0.0)
+        c, sn = np.abs(np.cos(phi)), np.abs(np.sin(phi))
+        scale = 1.0 / (1.0 - np.asarray(self.geometry.curvature(s)) * d)  # s-units per metre
         half_s = (cfg.length / 2 * c + cfg.width / 2 * sn) * scale
         half_d = cfg.length / 2 * sn + cfg.width / 2 * c
-        spans = spans_lanes(d, half_d, self.geometry.lane_width)
-        return t, s, d, s + half_s, s - half_s, half_d, float(spans)
+        width = self.geometry.lane_width
+        spans = np.floor((d - half_d + 1e-9) / width) != np.floor((d + half_d - 1e-9) / width)  # as spans_lanes
+        t = np.arange(len(s)) * self.dt_sub
+        return EVPath(t, s, d, s + half_s, s - half_s, half_d, spans)
 
     # --- the TVs ---------------------------------------------------------------------------
     def _violations(self, path: EVPath, states: np.ndarray, sizes: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ def bounds(
 
 def least_speed_at(
     x0: np.ndarray, v0: np.ndarray, t: np.ndarray, target: np.ndarray,
-    a_lo: float, a_hi: float, v_lo: float, v_hi: float, iterations: int = 40,
+    a_lo: float, a_hi: float, v_lo: float, v_hi: float, iterations: int = 24,
 ) -> np.ndarray:  # fmt: skip
     """The smallest speed at time t of a motion with x(t) >= target (NaN if no motion
     reaches the target).

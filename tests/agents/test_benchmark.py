@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from agents import benchmark
+from gridmpc_env.safety import KINDS
 
 ARGS = ["--scenarios", "thesis_linear_lk", "--agents", "smpc_fmpc,idm", "--episodes", "2", "--seed", "3"]
 
@@ -183,3 +184,17 @@ def test_family_scenarios_vary_per_seed_and_are_recorded(tmp_path: Path, capsys)
     assert "unknown family 'nosuch'" in capsys.readouterr().err
     assert benchmark.main(["--scenarios", "family:safety", "--agents", "ppo", "--out", str(tmp_path)]) == 2
     assert "a family varies the env interface" in capsys.readouterr().err
+
+
+def test_a_hard_family_runs_once_per_tv_behaviour_with_the_safety_columns(tmp_path: Path) -> None:
+    argv = ["--scenarios", "family:jam_tail", "--agents", "idm", "--episodes", "2", "--seed", "900000"]
+    assert benchmark.main([*argv, "--out", str(tmp_path), "--no-plots"]) == 0
+    rows = _rows(tmp_path)
+    assert [(r["scenario"], r["tv_behaviour"]) for r in rows] == [
+        ("family:jam_tail:tv_behaviour=non_reactive", "non_reactive")] * 2 + [
+        ("family:jam_tail:tv_behaviour=responsible", "responsible")] * 2  # fmt: skip
+    for row in rows:
+        assert row["status"] == "ok" and int(row["tvs"]) >= 2
+        assert float(row["monitor_violations"]) >= 0 and row["collision_kind"] in ("", *KINDS)
+        assert float(row["min_distance"]) >= 0 and row["uncertified_steps"] == "nan"  # IDM certifies nothing
+    assert rows[0]["seed"] == rows[2]["seed"] == "900000"  # the same traffic for both behaviours

@@ -9,13 +9,17 @@ import pytest
 
 from agents import benchmark
 from agents.episode import run_episode
+from agents.metrics import episode_metrics
 
-HARD_SEEDS = (0, 2, 5, 10)
-"""Seeds of random_two_lane on which the SMPC alone collides (campaign of 100 episodes)."""
+HARD_SEEDS = (0, 2, 5)
+"""Seeds of random_two_lane on which the SMPC alone runs into a TV (campaign of 100
+episodes); seed 10 no longer does since the terminal set changed (at 4a8d66e) and is retired."""
 
 
 @pytest.mark.parametrize("seed", HARD_SEEDS)
 def test_combined_planner_is_safe_where_smpc_alone_is_not(seed: int) -> None:
+    alone = run_episode("random_two_lane", "smpc", seed)
+    assert alone.crashed and alone.contact["at_fault"], "premise: the SMPC alone collides, at fault"
     log = run_episode("random_two_lane", "smpc_fmpc", seed)
     assert not log.crashed and not log.offroad
 
@@ -27,6 +31,7 @@ def test_regression_cut_in_from_the_next_lane(seed: int) -> None:
     let these collide; the cut-in-aware terminal set (TVs ahead or beside that may reach
     the EV's lane) and the braking retry of the FMPC fixed them."""
     log = run_episode("random_two_lane", "smpc_fmpc", seed)
+    assert episode_metrics(log)["tv_lane_changes"] >= 1, "premise: a TV changes lane"
     assert not log.crashed and not log.offroad
 
 
@@ -45,19 +50,18 @@ def test_campaign_100_episodes(tmp_path: Path, capsys) -> None:
     assert any(float(r["tv_lane_changes"]) > 0 for r in combined)
 
 
-@pytest.mark.parametrize("seed", (21, 128, 155, 227, 266, 463))
-def test_regression_safety_family_cut_ins_beside_and_behind(seed: int) -> None:
-    """The five SMPC + FMPC collisions of the first 1000-episode safety campaign, when the
-    TVs ignored the EV: a TV beside or just behind it changed into its lane (155, 227, 463
-    alongside with 2-4 m of body overlap; 128 and 266 faster, from 6 m and 1.4 m behind).
-    The safe set (3.3) assumes the vehicles behind and beside do not do that; the family's
-    TVs now honour it (IDM following, MOBIL's gap check: ``tv_behaviour.responsible``).
-    Seed 21 collided once they did: a chain of TVs braking at their bound, which the
-    terminal speed bound alone (v_N <= v_TV now) does not cover; the terminal set now
-    keeps the stopping-distance gap, and holds in the lane the FMPC's solution ends in."""
+def test_regression_safety_family_braking_chain() -> None:
+    """Seed 21 of the safety family: a chain of TVs braking at their bound ahead of the EV.
+    The terminal speed bound alone (v_N <= v_TV now) does not cover it; the terminal set
+    keeps the stopping-distance gap, and holds in the lane the FMPC's solution ends in.
+    (The family's seeds 128, 155, 227, 266 and 463, TVs that ignored the EV changing into
+    it from beside or behind, are retired: with responsible TVs no TV does that any more.)"""
     from gridmpc_env.families import load_family
 
     family = load_family("safety")
     assert family.tv_behaviour.responsible
-    log = run_episode(family.base, "smpc_fmpc", seed, env_config=family.sample(seed))
+    overrides = family.sample(21)
+    alone = run_episode(family.base, "smpc", 21, env_config=overrides)
+    assert alone.crashed and alone.contact["kind"] == "rear_end", "premise: the SMPC alone runs into the chain"
+    log = run_episode(family.base, "smpc_fmpc", 21, env_config=overrides)
     assert not log.crashed and not log.offroad

@@ -43,7 +43,10 @@ def test_metrics_on_a_constructed_episode() -> None:
     assert m["uncertified_steps"] == 1.0
     assert (m["planner_ms_p50"], m["planner_ms_max"]) == (3.0, 4.0)
     assert (m["monitor_violations"], m["first_violation_time"]) == (1.0, 0.2)
-    assert m["first_violation"].startswith("t=0.2s tv=0 front seen gap=14.0m v_tv=25.0m/s v_ev=30.0m/s hit_in=1.4s")
+    assert (
+        m["first_violation"]
+        == "t=0.2s tv=0 front seen lane=same gap=14.0m v_tv=25.0m/s v_ev=30.0m/s hit_in=1.4s applied=failsafe"
+    )
     assert m["collision"] == m["collision_at_fault"] == 0.0 and m["collision_kind"] == ""
 
 

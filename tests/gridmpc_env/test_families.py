@@ -47,3 +47,45 @@ def test_bad_families_are_refused(tmp_path) -> None:
         build(ScenarioFamily, {"ego_models": ["truck"]})
     with pytest.raises(ConfigError, match="unknown family 'nosuch'"):
         load_family("nosuch")
+
+
+HARD = ("cut_in", "braking", "jam_tail", "dense", "mixed")
+
+
+@pytest.mark.parametrize("name", HARD)
+def test_hard_families_sweep_both_behaviours_over_both_models_and_roads(name: str) -> None:
+    from gridmpc_env.families import expand_families, parse_family
+
+    family = load_family(name)
+    assert expand_families([f"family:{name}"]) == [
+        f"family:{name}:tv_behaviour=responsible", f"family:{name}:tv_behaviour=non_reactive"]  # fmt: skip
+    assert parse_family(f"family:{name}:tv_behaviour=non_reactive") == (name, "non_reactive")
+    draws = [ScenarioFamily.describe(family.sample(seed)) for seed in range(60)]
+    assert {d["ego_model"] for d in draws} == {"point_mass", "bicycle"}
+    assert min(d["curvature"] for d in draws) < 0 < max(d["curvature"] for d in draws)
+    assert max(abs(d["curvature"]) for d in draws) <= 0.004 and any(d["curvature"] == 0 for d in draws)
+    assert {d["lanes"] for d in draws} == ({3, 4} if name == "dense" else {2, 3, 4})
+    for behaviour, expected in (("responsible", (True, False)), ("non_reactive", (False, True))):
+        section = family.sample(0, behaviour)["tv_behaviour"]
+        assert (section["responsible"], section["interact"]) == expected
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), name=st.sampled_from(HARD))
+def test_every_hard_draw_resets_to_a_valid_start(seed: int, name: str) -> None:
+    family = load_family(name)
+    env = gym.make("gridmpc-highway-v0", scenario=family.base, config=family.sample(seed, "non_reactive"))
+    obs, info = env.reset(seed=seed)
+    base = env.unwrapped
+    assert env.observation_space.contains(obs)
+    assert base.start_is_safe()  # type: ignore[attr-defined]  # an unsafe start was redrawn
+    assert info["redraws"]["start"] >= 0 and len(base.tvs) >= 1  # type: ignore[attr-defined]
+
+
+def test_family_options_are_checked() -> None:
+    with pytest.raises(ConfigError, match=r"bad family option 'speed=3'"):
+        load_family("family:cut_in:speed=3")
+    with pytest.raises(ConfigError, match=r"tv_behaviour: 'responsible' is not one this family sweeps"):
+        load_family("family:safety:tv_behaviour=responsible")
+    with pytest.raises(ConfigError, match=r"scenario: .*tvs\[0\]\.speeed"):
+        build(ScenarioFamily, {"scenario": {"tvs": [{"speeed": 3.0}]}})

@@ -1,0 +1,164 @@
+"""Hard traffic, honestly measured: the ``hard`` suite (five hard families, each with
+responsible and with non-reactive TVs; SMPC alone, SMPC + FMPC and IDM on the same seeds),
+reported per family, TV behaviour and agent.
+
+Writes the runner's files plus ``hard.md`` (the table: episodes, errors, collisions at
+fault and not by kind, monitor violations, speed, smallest body distance, redraws; the
+errored episodes; the share of SMPC-alone at-fault collisions the monitor flagged before
+the contact; the first causes of SMPC + FMPC's violations), ``causes.md`` (one line per
+SMPC + FMPC episode with a violation or an at-fault collision), ``hard.json`` and
+``hard.png``. ``--report`` redraws them from an existing run.
+
+Usage: ``python scripts/hard_traffic.py [--episodes 200] [--workers 2] [--resume] --out results/hard``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from agents import benchmark, campaign_report
+from agents.atomic import write_text_atomic
+from agents.bench_plots import save_figure
+from gridmpc_env.families import expand_families
+
+COLUMNS = ("episodes", "errors", "collisions at fault", "not at fault", "kinds (at fault + not)", "violation episodes",
+           "violation steps", "mean speed [m/s]", "min distance [m]", "start redraws")  # fmt: skip
+
+
+def table(rows: Sequence[dict[str, Any]], order: Sequence[str] = ()) -> dict[str, dict[str, dict[str, Any]]]:
+    """``{scenario: {agent: tally}}`` over the rows, scenarios in ``order`` (the suite's) first."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    present = dict.fromkeys(r["scenario"] for r in rows)
+    for scenario in [*(s for s in order if s in present), *(s for s in present if s not in order)]:
+        out[scenario] = {}
+        for agent in dict.fromkeys(r["agent"] for r in rows if r["scenario"] == scenario):
+            mine = [r for r in rows if r["scenario"] == scenario and r["agent"] == agent]
+            out[scenario][agent] = campaign_report.tally(mine)
+    return out
+
+
+def _short(scenario: str) -> str:
+    return scenario.replace("family:", "").replace(":tv_behaviour=", ", ")
+
+
+def _cell(value: Any, digits: int = 2) -> str:
+    if isinstance(value, float):
+        return "-" if not math.isfinite(value) else (f"{value:.{digits}f}" if value % 1 else f"{value:.0f}")
+    return str(value)
+
+
+def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict[str, float]) -> str:
+    lines = ["| family, TV behaviour | agent | " + " | ".join(COLUMNS) + " |", "|---|---|" + "---|" * len(COLUMNS)]
+    for scenario, agents in figures.items():
+        for agent, t in agents.items():
+            cells = [t["episodes"], t["errors"], t["at_fault"], t["not_at_fault"],
+                     campaign_report.kinds_cell(t["kinds"]), t["violation_episodes"], t["violation_steps"],
+                     t["mean_speed"], t["min_distance"], t["start_redraws"]]  # fmt: skip
+            lines.append(f"| {_short(scenario)} | {agent} | " + " | ".join(_cell(c) for c in cells) + " |")
+    out = ["# Hard traffic", "", "\n".join(lines), ""]
+    errored = campaign_report.errors(rows)
+    out += [f"**Errored episodes: {len(errored)}.**", *[f"- {line}" for line in errored], ""]
+    early, total = campaign_report.flagged_before_contact([r for r in rows if r["agent"] == "smpc"])
+    share = f"{early}/{total} ({100 * early / total:.0f} %)" if total else "0/0"
+    out += [f"**SMPC-alone at-fault collisions with a monitor violation before the contact: {share}.**", ""]
+    counts = campaign_report.cause_counts(rows, "smpc_fmpc")
+    out += ["**SMPC + FMPC: what the monitor saw first, per episode with violations** (all lines in `causes.md`):", ""]
+    out += [f"- {n} x {text}" for text, n in counts.most_common()]
+    rate = wall["episodes"] / max(wall["seconds"], 1e-9) * 60
+    out += ["", f"Wall time {wall['seconds'] / 60:.1f} min for {wall['episodes']} episodes "
+            f"({rate:.0f} episodes per minute, {wall['workers']} workers)."]  # fmt: skip
+    return "\n".join(out) + "\n"
+
+
+def plot(figures: dict[str, Any], path: Path) -> None:
+    """Per family and TV behaviour, for each agent: at-fault and other collisions, and the
+    episodes with monitor violations, as shares of the episodes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    scenarios = list(figures)
+    agents = list(dict.fromkeys(a for s in figures.values() for a in s))
+    fig, axes = plt.subplots(1, 2, figsize=(15, 4.8), sharex=True)
+    width = 0.8 / max(len(agents), 1)
+    x = np.arange(len(scenarios))
+    for j, agent in enumerate(agents):
+        colour = f"C{j}"
+        shift = x + (j - (len(agents) - 1) / 2) * width
+
+        def share(key: str, agent: str = agent) -> list[float]:
+            return [figures[s][agent][key] / max(figures[s][agent]["episodes"], 1) if agent in figures[s] else 0.0
+                    for s in scenarios]  # fmt: skip
+
+        axes[0].bar(shift, share("at_fault"), width, color=colour, label=f"{agent}: at fault")
+        axes[0].bar(shift, share("not_at_fault"), width, bottom=share("at_fault"), color=colour, alpha=0.35,
+                    hatch="//", label=f"{agent}: not at fault")  # fmt: skip
+        axes[1].bar(shift, [np.nan_to_num(v) for v in share("violation_episodes")], width, color=colour, label=agent)
+    axes[0].set(ylabel="share of episodes with a collision [-]", title="collisions (at fault solid, not hatched)")
+    axes[1].set(ylabel="share of episodes [-]", title="episodes with a safety-monitor violation")
+    for ax in axes:
+        ax.set_xticks(x, [_short(s) for s in scenarios], rotation=35, ha="right", fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def write_report(out: Path, wall: dict[str, float], suite: str = "hard") -> str:
+    rows = benchmark.read_rows(out / "episodes.csv")
+    figures = table(rows, expand_families(list(benchmark.load_suite(suite).scenarios)))
+    text = markdown(rows, figures, wall)
+    write_text_atomic(out / "hard.md", text)
+    causes = campaign_report.cause_lines(rows, "smpc_fmpc")
+    write_text_atomic(out / "causes.md", "# SMPC + FMPC: violations and at-fault collisions\n\n"
+                      + "".join(f"- {line}\n" for line in causes))  # fmt: skip
+    early, total = campaign_report.flagged_before_contact([r for r in rows if r["agent"] == "smpc"])
+    summary = {"figures": figures, "wall": wall, "errors": campaign_report.errors(rows),
+               "smpc_at_fault_flagged_before_contact": [early, total]}  # fmt: skip
+    write_text_atomic(out / "hard.json", json.dumps(summary, indent=2, allow_nan=True))
+    plot(figures, out / "hard.png")
+    return text
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--suite", default="hard", help="the suite to run (default: hard)")
+    parser.add_argument("--episodes", type=int, help="episodes per family, TV behaviour and agent (suite's 200)")
+    parser.add_argument("--seed", type=int, help="seed of the first episode (the suite's declared 1000)")
+    parser.add_argument("--workers", type=int, help="parallel episodes (the suite's 2)")
+    parser.add_argument("--scenarios", help="comma-separated subset of the suite's families")
+    parser.add_argument("--resume", action="store_true", help="keep the finished episodes of an earlier run")
+    parser.add_argument("--report", action="store_true", help="only redraw the report of an existing run")
+    parser.add_argument("--out", default="results/hard")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    wall_path = out / "wall.json"
+    if not args.report:
+        extra = [f"--{k}={v}" for k, v in (("episodes", args.episodes), ("seed", args.seed), ("workers", args.workers),
+                                           ("scenarios", args.scenarios)) if v is not None]  # fmt: skip
+        start = time.perf_counter()
+        code = benchmark.main(["--suite", args.suite, "--out", str(out), "--no-plots", *extra,
+                               *(["--resume"] if args.resume else [])])  # fmt: skip
+        if code != 0:
+            return code
+        rows = benchmark.read_rows(out / "episodes.csv")
+        suite = benchmark.load_suite(args.suite)
+        wall = {"seconds": time.perf_counter() - start, "episodes": len(rows),
+                "workers": args.workers or suite.workers}  # fmt: skip
+        write_text_atomic(wall_path, json.dumps(wall))
+    wall = json.loads(wall_path.read_text()) if wall_path.is_file() else {"seconds": math.nan, "episodes": 0,
+                                                                          "workers": 0}  # fmt: skip
+    print(write_report(out, wall, args.suite))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
