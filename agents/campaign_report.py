@@ -47,6 +47,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "not_at_fault": len(crashed) - len(at_fault),
         "kinds": {kind: kinds.get(kind, 0) for kind in KINDS},
         "at_fault_kinds": dict(Counter(r.get("collision_kind", "") for r in at_fault)),
+        "not_at_fault_kinds": dict(Counter(r.get("collision_kind", "") for r in crashed if r not in at_fault)),
         "violation_episodes": sum(v > 0 for v in monitored) if monitored else math.nan,
         "violation_steps": sum(monitored) if monitored else math.nan,
         "offroad": sum(number(r, "offroad") > 0 for r in ok),
@@ -59,8 +60,10 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def kinds_cell(counts: dict[str, int]) -> str:
+    """``"3 (2 rear-end, 1 cut-in)"``, or ``"0"``."""
     shown = [f"{counts[k]} {SHORT[k]}" for k in KINDS if counts.get(k)]
-    return ", ".join(shown) if shown else "-"
+    total = sum(counts.values())
+    return f"{total} ({', '.join(shown)})" if shown else str(total)
 
 
 def errors(rows: Sequence[dict[str, Any]]) -> list[str]:

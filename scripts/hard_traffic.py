@@ -27,7 +27,7 @@ from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
 from gridmpc_env.families import expand_families
 
-COLUMNS = ("episodes", "errors", "collisions at fault", "not at fault", "kinds (at fault + not)", "violation episodes",
+COLUMNS = ("episodes", "errors", "collisions at fault (kind)", "not at fault (kind)", "episodes with violations",
            "violation steps", "mean speed [m/s]", "min distance [m]", "start redraws")  # fmt: skip
 
 
@@ -57,8 +57,8 @@ def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict
     lines = ["| family, TV behaviour | agent | " + " | ".join(COLUMNS) + " |", "|---|---|" + "---|" * len(COLUMNS)]
     for scenario, agents in figures.items():
         for agent, t in agents.items():
-            cells = [t["episodes"], t["errors"], t["at_fault"], t["not_at_fault"],
-                     campaign_report.kinds_cell(t["kinds"]), t["violation_episodes"], t["violation_steps"],
+            cells = [t["episodes"], t["errors"], campaign_report.kinds_cell(t["at_fault_kinds"]),
+                     campaign_report.kinds_cell(t["not_at_fault_kinds"]), t["violation_episodes"], t["violation_steps"],
                      t["mean_speed"], t["min_distance"], t["start_redraws"]]  # fmt: skip
             lines.append(f"| {_short(scenario)} | {agent} | " + " | ".join(_cell(c) for c in cells) + " |")
     out = ["# Hard traffic", "", "\n".join(lines), ""]
