@@ -370,6 +370,9 @@ class EnvConfig:
         drawn = {d.path[1] for d in self.draws if d.path[0] == "tvs"}
         for i, tv in enumerate(self.tvs):
             self._check_events(f"tvs[{i}].events", tv.events)
+            if isinstance(tv.lane, int):
+                lanes = self.road.lanes
+                check(tv.lane < lanes, f"tvs[{i}].lane", f"must be < lanes ({lanes}), got {tv.lane}")
             if not (tv.placed_per_episode or i in drawn):
                 self._check_tv(i, tv)  # else checked on each episode's draw (episode())
         for i, queue in enumerate(self.queues):
@@ -399,9 +402,6 @@ class EnvConfig:
     def _check_tv(self, i: int, tv: TVConfig) -> None:
         key = f"tvs[{i}]"
         half_w = tv.width / 2
-        if isinstance(tv.lane, int):
-            check(tv.lane < self.road.lanes, f"{key}.lane", f"must be < lanes ({self.road.lanes}), got {tv.lane}")
-            tv = replace(tv, d=(tv.lane + 0.5) * self.road.lane_width, lane=None)
         check(
             half_w <= tv.d <= self.road.width - half_w,
             f"{key}.d",

@@ -143,8 +143,9 @@ class TVConfig:
 
     @property
     def placed_per_episode(self) -> bool:
-        """Whether the start depends on the EV (relative lane or position)."""
-        return self.s_ahead is not None or (self.lane is not None and not isinstance(self.lane, int))
+        """Whether the start is given by ``lane`` or ``s_ahead`` (placed at every reset,
+        relative to the EV's start where they say so)."""
+        return self.s_ahead is not None or self.lane is not None
 
 
 @dataclass(frozen=True)

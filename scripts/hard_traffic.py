@@ -102,13 +102,17 @@ def plot(figures: dict[str, Any], path: Path) -> None:
         axes[0].bar(shift, share("not_at_fault"), width, bottom=share("at_fault"), color=colour, alpha=0.35,
                     hatch="//", label=f"{agent}: not at fault")  # fmt: skip
         axes[1].bar(shift, [np.nan_to_num(v) for v in share("violation_episodes")], width, color=colour, label=agent)
-    axes[0].set(ylabel="share of episodes with a collision [-]", title="collisions (at fault solid, not hatched)")
+    axes[0].set(
+        ylabel="share of episodes with a collision [-]", title="collisions (at fault solid, not at fault hatched)"
+    )
     axes[1].set(ylabel="share of episodes [-]", title="episodes with a safety-monitor violation")
     for ax in axes:
         ax.set_xticks(x, [_short(s) for s in scenarios], rotation=35, ha="right", fontsize=8)
+        ax.set_ylim(0.0, 1.05)
         ax.grid(alpha=0.3, axis="y")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))
     save_figure(fig, path)
 
 

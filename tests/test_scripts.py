@@ -77,3 +77,19 @@ def test_assumption_stress_refuses_factors_below_one(tmp_path: Path, capsys) -> 
     assert stop.value.code == 2
     assert "every factor >= 1" in capsys.readouterr().err
     assert not (tmp_path / "stress.csv").exists()
+
+
+def test_hard_traffic_writes_its_tables_causes_and_plot(tmp_path: Path) -> None:
+    hard = _script("hard_traffic")
+    argv = ["--scenarios", "family:jam_tail", "--episodes", "1", "--seed", "900000", "--workers", "1",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert hard.main(argv) == 0
+    text = (tmp_path / "hard.md").read_text()
+    assert "| jam_tail, responsible | smpc |" in text and "| jam_tail, non_reactive | idm |" in text
+    assert "**Errored episodes: 0.**" in text and "with a monitor violation before the contact" in text
+    summary = json.loads((tmp_path / "hard.json").read_text())
+    assert set(summary["figures"]) == {"family:jam_tail:tv_behaviour=responsible",
+                                       "family:jam_tail:tv_behaviour=non_reactive"}  # fmt: skip
+    assert (tmp_path / "causes.md").read_text().startswith("# SMPC + FMPC")
+    assert (tmp_path / "hard.png").stat().st_size > 20_000
+    assert hard.main(["--report", "--out", str(tmp_path)]) == 0  # redrawn from the run

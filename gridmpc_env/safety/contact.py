@@ -4,20 +4,22 @@ At-fault rule, after nuPlan's (motional/nuplan-devkit,
 ``planning/metrics/evaluation_metrics/common/no_ego_at_fault_collisions.py``: front and
 stopped-track collisions count against the ego, rear ones never, lateral ones only while
 the ego is in several lanes; a stopped ego is never at fault). The kind of a contact is
-read from how the bodies approached in the last integration sub-step before it, since
-contacts are found at the simulator's sub-steps:
+read from how the bodies approached, since contacts are found at the simulator's
+sub-steps: of the two gaps between the bodies' extents in the road frame, along and across
+the road, the one that closed last (at the sub-step before the contact: the one still
+open, or, where both extents already overlapped, as turned rectangles may without
+touching, the one that closed most recently at the closing speed) tells the kind:
 
-- the bodies already overlapped laterally (their extents across the road), so the gap
-  that closed was along the road:
+- the gap along the road closed last:
   - the TV is ahead: ``rear_end`` (the EV's front ran into it; ``cut_in`` if the TV had
     moved into the EV's lateral band by its own lateral motion within the last
     :data:`CUT_IN_WINDOW`); the EV is at fault;
   - the TV is behind: ``from_behind``; the TV is at fault;
-- else the gap that closed was across the road: ``side``; the EV is at fault only if its
-  body spans two lanes (it was changing lanes), else the TV side-swiped an EV that held
-  its lane.
+- the gap across the road closed last: ``side``; the EV is at fault only if its body
+  spans two lanes (it was changing lanes), else the TV side-swiped an EV that held its
+  lane.
 
-Lateral extents are those of the rotated rectangles in the road frame.
+The extents are those of the turned rectangles in the road frame.
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ KINDS = ("rear_end", "cut_in", "side", "from_behind")
 CUT_IN_WINDOW = 8.0
 """A TV that entered the EV's lateral band by its own motion this recently and is then hit
 from behind made a cut-in [s] (a lane change at the TV model's bounds takes 6-8 s)."""
-CUT_IN_SHIFT = 0.5
-"""... and it must have moved across the road by at least this since it was apart [m]."""
+CUT_IN_SPEED = 0.1
+"""... moving toward the EV across the road at least this fast when it entered, and faster
+than the EV toward it [m/s]."""
 STOPPED_SPEED = 0.05
 """An EV at most this fast is stopped, never at fault (nuPlan's threshold) [m/s]."""
 NEAR = 60.0
@@ -84,14 +87,20 @@ def lateral_half(body: Body) -> float:
     return body.LENGTH / 2 * abs(math.sin(phi)) + body.WIDTH / 2 * abs(math.cos(phi))
 
 
+def longitudinal_half(body: Body) -> float:
+    """Half the extent of a body's rectangle along the road [m]."""
+    phi = body.heading_error
+    return body.LENGTH / 2 * abs(math.cos(phi)) + body.WIDTH / 2 * abs(math.sin(phi))
+
+
 def spans_lanes(d: float, half: float, lane_width: float) -> bool:
     """Whether a body at d with lateral half extent ``half`` reaches into two lanes."""
     return math.floor((d - half + 1e-9) / lane_width) != math.floor((d + half - 1e-9) / lane_width)
 
 
-def pose(body: Body) -> tuple[float, float, float]:
-    """(s, d, lateral half extent) of a body: what the classification compares."""
-    return body.s, body.d, lateral_half(body)
+def pose(body: Body) -> tuple[float, float, float, float]:
+    """(s, d, half extents along and across the road) of a body: what the classification compares."""
+    return body.s, body.d, longitudinal_half(body), lateral_half(body)
 
 
 class ContactTracker:
@@ -100,8 +109,9 @@ class ContactTracker:
 
     def __init__(self, lane_width: float) -> None:
         self.lane_width = lane_width
-        self.apart: dict[int, tuple[float, float]] = {}
-        """TV index -> (time, d) when it was last laterally apart from the EV."""
+        self.apart: dict[int, tuple[float, bool]] = {}
+        """TV index -> (time, whether its own lateral motion was closing the gap) when it
+        was last laterally apart from the EV."""
         self.min_distance = math.inf
         self.min_ttc = math.inf
 
@@ -138,22 +148,28 @@ class ContactTracker:
             distance, ttc = distance_and_contact_time(ego.polygon()[:4], polygons, ego.velocity, velocities[exact])
             self.min_distance = min(self.min_distance, float(distance.min()))
             self.min_ttc = min(self.min_ttc, float(ttc.min()))
-        _, d_ev, half_ev = pose(ego)
+        d_ev, half_ev, vd_ev = ego.d, lateral_half(ego), ego.road_velocity()[1]
         for i in np.flatnonzero(near):
-            _, d, half = pose(tvs[int(i)])
+            tv = tvs[int(i)]
+            d, half = tv.d, lateral_half(tv)
             if abs(d - d_ev) >= half + half_ev:
-                self.apart[int(i)] = (time, d)
+                toward = math.copysign(1.0, d_ev - d)  # from the TV toward the EV
+                mine, theirs = toward * tv.road_velocity()[1], -toward * vd_ev
+                self.apart[int(i)] = (time, mine >= CUT_IN_SPEED and mine > theirs)
 
     def classify(
-        self, time: float, ego: Body, tv: Body, index: int, before: tuple[tuple[float, float, float], ...]
+        self, time: float, ego: Body, tv: Body, index: int, before: tuple[tuple[float, float, float, float], ...]
     ) -> Contact:
         """The contact of ``ego`` with ``tv`` (TV ``index``) found at ``time``; ``before``:
-        the poses of (EV, TV) one sub-step earlier."""
-        (s_ev, d_ev, half_ev), (s_tv, d_tv, half_tv) = before
+        the poses of (EV, TV) one sub-step earlier (:func:`pose`)."""
+        (s_ev, d_ev, hs_ev, hd_ev), (s_tv, d_tv, hs_tv, hd_tv) = before
+        (vs_ev, vd_ev), (vs_tv, vd_tv) = ego.road_velocity(), tv.road_velocity()
+        along = _closed_at(abs(s_tv - s_ev) - hs_ev - hs_tv, math.copysign(1.0, s_tv - s_ev) * (vs_ev - vs_tv))
+        across = _closed_at(abs(d_tv - d_ev) - hd_ev - hd_tv, math.copysign(1.0, d_tv - d_ev) * (vd_ev - vd_tv))
         stopped = ego.speed <= STOPPED_SPEED
-        if abs(d_tv - d_ev) < half_tv + half_ev:  # along the road
+        if along >= across:  # the gap along the road closed last
             if s_tv > s_ev:
-                kind = "cut_in" if self._cut_in(index, time, tv.d) else "rear_end"
+                kind = "cut_in" if self._cut_in(index, time) else "rear_end"
                 at_fault = not stopped
             else:
                 kind, at_fault = "from_behind", False
@@ -162,11 +178,17 @@ class ContactTracker:
             at_fault = not stopped and spans_lanes(ego.d, lateral_half(ego), self.lane_width)
         return Contact(index, time, kind, at_fault, _delta_v(ego, tv))
 
-    def _cut_in(self, index: int, time: float, d_now: float) -> bool:
-        if index not in self.apart:
-            return False
-        when, d_then = self.apart[index]
-        return time - when <= CUT_IN_WINDOW and abs(d_now - d_then) >= CUT_IN_SHIFT
+    def _cut_in(self, index: int, time: float) -> bool:
+        """Whether TV ``index`` entered the EV's lateral band by its own motion lately."""
+        when, by_the_tv = self.apart.get(index, (-math.inf, False))
+        return by_the_tv and time - when <= CUT_IN_WINDOW
+
+
+def _closed_at(gap: float, closing: float) -> float:
+    """When a gap closes at a closing speed, from the sub-step before the contact [s]:
+    ahead (gap open) or ago (negative; gap already closed); a gap that does not close is
+    taken as closing very late, one already closed without approach as very long ago."""
+    return gap / max(closing, 1e-3)
 
 
 def _delta_v(ego: Body, tv: Body) -> float:

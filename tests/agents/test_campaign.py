@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents import benchmark
@@ -65,3 +66,38 @@ def test_regression_safety_family_braking_chain() -> None:
     assert alone.crashed and alone.contact["kind"] == "rear_end", "premise: the SMPC alone runs into the chain"
     log = run_episode(family.base, "smpc_fmpc", 21, env_config=overrides)
     assert not log.crashed and not log.offroad
+
+
+STOPPED_AT_THE_EDGE = {
+    "traffic": None, "duration": 12.0,
+    "ego": {"model": "point_mass", "s": 10.0, "speed": 30.0, "d": 1.75},
+    "tvs": [{"lane": "ego", "s_ahead": [103.0, 110.0], "speed": 0.0, "maneuver": "lk"}],
+}  # fmt: skip
+"""The case that broke the old safety evidence: a car standing in the EV's lane, first seen
+at the edge of the 100 m detection range while the EV drives 30 m/s (75 m of braking)."""
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_the_monitor_sees_the_stale_failsafe_that_uncertified_steps_cannot(seed: int) -> None:
+    log = run_episode("random_two_lane", "smpc_fmpc", seed, env_config=STOPPED_AT_THE_EDGE)
+    m = episode_metrics(log)
+    assert m["uncertified_steps"] == 0.0  # a failsafe was always certified ...
+    assert m["monitor_violations"] > 0 and m["first_violation_time"] == 0.0  # ... but not against the unseen car
+    assert "front unseen lane=same" in m["first_violation"]
+    if log.crashed:  # today's planner runs into it (the failsafe issue's to fix): at fault, and flagged first
+        assert m["collision_kind"] == "rear_end" and m["collision_at_fault"] == 1.0
+        assert m["first_violation_time"] < m["collision_time"]
+
+
+def test_a_faster_tv_cutting_in_alongside_is_a_side_contact_not_the_evs_fault() -> None:
+    """Dense family, seed 1099, TVs ignoring the EV: a TV from behind at 34 m/s passes the EV
+    and moves into its lane with its centre 3 m ahead of the EV's. The turned rectangles'
+    extents overlapped along and across the road before they touched, and the classification
+    once took that for a rear-end; the gap across the road closed last."""
+    from gridmpc_env.families import load_family
+
+    family = load_family("dense")
+    log = run_episode(family.base, "smpc", 1099, env_config=family.sample(1099, "non_reactive"))
+    assert log.crashed and np.array(log.tvs)[0, log.contact["tv"], 1] > 33.0, "premise: the fast TV hits the EV"
+    assert (log.contact["kind"], log.contact["at_fault"]) == ("side", False)
+    assert episode_metrics(log)["monitor_violations"] == 0  # the monitor agrees: nothing the EV answers for

@@ -173,3 +173,11 @@ def test_speed_events_and_a_faster_tv_from_behind() -> None:
     v, ahead = states[:, 0, 1], states[:, 0, 0] - (100.0 + 25.0 * 0.2 * np.arange(1, 61))
     assert v[:19].min() > 32.0 and v[-1] == pytest.approx(20.0, abs=0.5)  # it tracks the new reference
     assert ahead[0] < 0 < ahead.max()  # it came from behind and passed the EV
+
+
+def test_a_lane_index_places_a_tv_on_that_lane() -> None:
+    env, base = _env(tvs=[{"lane": 2, "s": 150.0, "speed": 20.0}])
+    env.reset(seed=0)
+    assert (base.tvs[0].s, base.tvs[0].d) == (150.0, 8.75)
+    with pytest.raises(ConfigError, match=r"tvs\[0\].lane: must be < lanes \(3\), got 3"):
+        _env(tvs=[{"lane": 3, "s": 150.0}])
