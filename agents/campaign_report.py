@@ -115,7 +115,10 @@ def cause_lines(rows: Sequence[dict[str, Any]], agent: str) -> list[str]:
         collided = number(r, "collision_at_fault") > 0
         if not collided and not number(r, "monitor_violations") > 0:
             continue
-        crash = f"at-fault {r['collision_kind']} collision at {number(r, 'collision_time'):.1f} s; " if collided else ""
+        crash = ""
+        if collided:
+            when = number(r, "collision_time")
+            crash = f"at-fault {r['collision_kind']} collision at {when:.1f} s ({r.get('collision_cause', '')}); "
         first, steps = number(r, "first_violation_time"), int(number(r, "monitor_violations"))
         where = f"{r['scenario']} seed {r['seed']} ({r['ego_model']}, {r['lanes']} lanes)"
         lines.append(f"{where}: {crash}{steps} violation steps, first at {first:.1f} s: {cause(r)}")

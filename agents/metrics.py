@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -19,9 +20,10 @@ METRICS = (
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
 )  # fmt: skip
 """Numeric columns, in order; rates are fractions of the steps, NaN where not applicable."""
-LABELS = ("collision_kind", "first_violation")
-"""Text columns: the kind of the collision (``gridmpc_env.safety.KINDS``, empty if none)
-and the monitor's first violation in one line (empty if none)."""
+LABELS = ("collision_kind", "first_violation", "collision_cause")
+"""Text columns: the kind of the collision (``gridmpc_env.safety.KINDS``, empty if none),
+the monitor's first violation in one line, and for a collision what the monitor said
+about the TV hit and what the agent applied before (empty if none)."""
 FALLBACKS = ("failsafe_replan", "failsafe", "terminal_law", "emergency")
 """``applied`` values of a step whose SMPC input was not applied (``failsafe_rate``)."""
 
@@ -106,6 +108,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
     )  # fmt: skip
     out.update(_body_figures(log))
     out.update(_monitor_figures(log))
+    out["collision_cause"] = _collision_cause(log)
     return {name: out[name] for name in (*METRICS, *LABELS)}
 
 
@@ -126,11 +129,30 @@ def _monitor_figures(log: EpisodeLog) -> dict[str, Any]:
     if not bad:
         return {"monitor_violations": 0.0, "first_violation_time": math.nan, "first_violation": ""}
     k = bad[0]
+    return {"monitor_violations": float(len(bad)), "first_violation_time": float(log.time[k]),
+            "first_violation": _verdict_text(log, k)}  # fmt: skip
+
+
+def _verdict_text(log: EpisodeLog, k: int) -> str:
+    """The monitor's verdict of step k in one line: when, which TV, where it was, what the
+    agent applied."""
     v = log.monitor[k]
     applied = log.steps[k].get("applied", "") if k < len(log.steps) else ""
     lane_width = log.road[1]
     offset = abs(int(log.tvs[k][v.tv][2] // lane_width) - int(log.ego[k][1] // lane_width))
     lane = ("same", "next")[offset] if offset < 2 else "far"
-    text = (f"t={log.time[k]:.1f}s tv={v.tv} {v.kind} {'seen' if v.seen else 'unseen'} lane={lane} gap={v.gap:.1f}m "
+    return (f"t={log.time[k]:.1f}s tv={v.tv} {v.kind} {'seen' if v.seen else 'unseen'} lane={lane} gap={v.gap:.1f}m "
             f"v_tv={v.tv_speed:.1f}m/s v_ev={log.ego[k][4]:.1f}m/s hit_in={v.time:.1f}s applied={applied}")  # fmt: skip
-    return {"monitor_violations": float(len(bad)), "first_violation_time": float(log.time[k]), "first_violation": text}
+
+
+def _collision_cause(log: EpisodeLog) -> str:
+    """For a collision: the first verdict that named the TV hit (or that none did), and
+    what the agent applied in the last 2 s before the contact."""
+    if not log.contact:
+        return ""
+    hit = int(log.contact["tv"])
+    named = [k for k, v in enumerate(log.monitor) if not v.safe and v.tv == hit]
+    said = f"first flagged {_verdict_text(log, named[0])}" if named else "the monitor never named it"
+    recent = Counter(log.applied[-10:])
+    applied = ", ".join(f"{name or 'idm/rl'} {n}" for name, n in recent.most_common())
+    return f"hit tv={hit}: {said}; applied in the last 2 s: {applied}"

@@ -71,3 +71,7 @@ def test_the_contact_becomes_the_collision_columns() -> None:
     m = episode_metrics(log)
     assert (m["collision"], m["collision_at_fault"], m["collision_kind"], m["collision_delta_v"]) == (
         1.0, 0.0, "from_behind", 2.5)  # fmt: skip
+    assert m["collision_cause"] == (
+        "hit tv=0: first flagged t=0.2s tv=0 front seen lane=same gap=14.0m v_tv=25.0m/s v_ev=30.0m/s hit_in=1.4s "
+        "applied=failsafe; applied in the last 2 s: smpc 2, failsafe 1"
+    )
