@@ -31,13 +31,17 @@ COLUMNS = ("episodes", "errors", "collisions at fault (kind)", "not at fault (ki
            "violation steps", "mean speed [m/s]", "min distance [m]", "start redraws")  # fmt: skip
 
 
-def table(rows: Sequence[dict[str, Any]], order: Sequence[str] = ()) -> dict[str, dict[str, dict[str, Any]]]:
-    """``{scenario: {agent: tally}}`` over the rows, scenarios in ``order`` (the suite's) first."""
+def _ordered(present: Sequence[str], order: Sequence[str]) -> list[str]:
+    return [*(s for s in order if s in present), *(s for s in present if s not in order)]
+
+
+def table(rows: Sequence[dict[str, Any]], order: Sequence[str] = (), agents: Sequence[str] = ()
+          ) -> dict[str, dict[str, dict[str, Any]]]:  # fmt: skip
+    """``{scenario: {agent: tally}}`` over the rows, scenarios and agents in the suite's order."""
     out: dict[str, dict[str, dict[str, Any]]] = {}
-    present = dict.fromkeys(r["scenario"] for r in rows)
-    for scenario in [*(s for s in order if s in present), *(s for s in present if s not in order)]:
+    for scenario in _ordered(list(dict.fromkeys(r["scenario"] for r in rows)), order):
         out[scenario] = {}
-        for agent in dict.fromkeys(r["agent"] for r in rows if r["scenario"] == scenario):
+        for agent in _ordered(list(dict.fromkeys(r["agent"] for r in rows if r["scenario"] == scenario)), agents):
             mine = [r for r in rows if r["scenario"] == scenario and r["agent"] == agent]
             out[scenario][agent] = campaign_report.tally(mine)
     return out
@@ -53,6 +57,24 @@ def _cell(value: Any, digits: int = 2) -> str:
     return str(value)
 
 
+AGENT_NAMES = {"smpc": "SMPC", "smpc_fmpc": "SMPC + FMPC", "idm": "IDM / MOBIL"}
+
+
+def summary(figures: dict[str, Any]) -> str:
+    """One row per family and TV behaviour, one column group per agent: collisions at fault /
+    not at fault / episodes with monitor violations, and the mean speed."""
+    agents = list(dict.fromkeys(a for s in figures.values() for a in s))
+    head = " | ".join(f"{AGENT_NAMES.get(a, a)}: at fault / not / flagged" for a in agents)
+    speeds = " / ".join(AGENT_NAMES.get(a, a) for a in agents)
+    lines = [f"| family, TV behaviour | {head} | mean speed [m/s], {speeds} |", "|---|" + "---|" * (len(agents) + 1)]
+    for scenario, by_agent in figures.items():
+        cells = [f"{t['at_fault']} / {t['not_at_fault']} / {_cell(t['violation_episodes'])}" if t else "-"
+                 for t in (by_agent.get(a) for a in agents)]  # fmt: skip
+        speed = " / ".join(_cell(by_agent[a]["mean_speed"], 1) if a in by_agent else "-" for a in agents)
+        lines.append(f"| {_short(scenario)} | " + " | ".join(cells) + f" | {speed} |")
+    return "\n".join(lines)
+
+
 def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict[str, float]) -> str:
     lines = ["| family, TV behaviour | agent | " + " | ".join(COLUMNS) + " |", "|---|---|" + "---|" * len(COLUMNS)]
     for scenario, agents in figures.items():
@@ -61,7 +83,10 @@ def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict
                      campaign_report.kinds_cell(t["not_at_fault_kinds"]), t["violation_episodes"], t["violation_steps"],
                      t["mean_speed"], t["min_distance"], t["start_redraws"]]  # fmt: skip
             lines.append(f"| {_short(scenario)} | {agent} | " + " | ".join(_cell(c) for c in cells) + " |")
-    out = ["# Hard traffic", "", "\n".join(lines), ""]
+    episodes = max((t["episodes"] for s in figures.values() for t in s.values()), default=0)
+    out = ["# Hard traffic", "", f"{episodes} episodes per family, TV behaviour and agent. Collisions count episodes "
+           "(an episode ends at its first); flagged: episodes with a safety-monitor violation.", "",
+           summary(figures), "", "## Per family, TV behaviour and agent", "", "\n".join(lines), ""]  # fmt: skip
     errored = campaign_report.errors(rows)
     out += [f"**Errored episodes: {len(errored)}.**", *[f"- {line}" for line in errored], ""]
     early, total = campaign_report.flagged_before_contact([r for r in rows if r["agent"] == "smpc"])
@@ -118,7 +143,8 @@ def plot(figures: dict[str, Any], path: Path) -> None:
 
 def write_report(out: Path, wall: dict[str, float], suite: str = "hard") -> str:
     rows = benchmark.read_rows(out / "episodes.csv")
-    figures = table(rows, expand_families(list(benchmark.load_suite(suite).scenarios)))
+    spec = benchmark.load_suite(suite)
+    figures = table(rows, expand_families(list(spec.scenarios)), spec.agents)
     text = markdown(rows, figures, wall)
     write_text_atomic(out / "hard.md", text)
     causes = campaign_report.cause_lines(rows, "smpc_fmpc")
