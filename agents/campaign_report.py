@@ -10,6 +10,7 @@ saying what the monitor saw first.
 from __future__ import annotations
 
 import math
+import re
 from collections import Counter
 from collections.abc import Sequence
 from typing import Any
@@ -137,6 +138,4 @@ def cause_counts(rows: Sequence[dict[str, Any]], agent: str) -> Counter[str]:
 
 def _generic(text: str) -> str:
     """A cause without its distances and speeds (for counting)."""
-    import re
-
     return re.sub(r" \(?\d+ m(/s)?( ahead)?\)?", "", re.sub(r" at \d+ m/s", "", text))

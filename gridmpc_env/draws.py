@@ -50,10 +50,6 @@ class Draw:
     written: Any
     """The spec as written (for ``to_dict``)."""
 
-    @property
-    def key(self) -> str:
-        return format_path(self.path)
-
     def sample(self, rng: np.random.Generator) -> Any:
         option = self.options[int(rng.integers(len(self.options)))] if len(self.options) > 1 else self.options[0]
         return self._value(option, rng)

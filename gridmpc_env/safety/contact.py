@@ -93,9 +93,10 @@ def longitudinal_half(body: Body) -> float:
     return body.LENGTH / 2 * abs(math.cos(phi)) + body.WIDTH / 2 * abs(math.sin(phi))
 
 
-def spans_lanes(d: float, half: float, lane_width: float) -> bool:
-    """Whether a body at d with lateral half extent ``half`` reaches into two lanes."""
-    return math.floor((d - half + 1e-9) / lane_width) != math.floor((d + half - 1e-9) / lane_width)
+def spans_lanes(d, half, lane_width: float):
+    """Whether a body at d with lateral half extent ``half`` reaches into two lanes (works
+    elementwise on arrays)."""
+    return np.floor((d - half + 1e-9) / lane_width) != np.floor((d + half - 1e-9) / lane_width)
 
 
 def pose(body: Body) -> tuple[float, float, float, float]:
@@ -175,7 +176,7 @@ class ContactTracker:
                 kind, at_fault = "from_behind", False
         else:
             kind = "side"
-            at_fault = not stopped and spans_lanes(ego.d, lateral_half(ego), self.lane_width)
+            at_fault = not stopped and bool(spans_lanes(ego.d, lateral_half(ego), self.lane_width))
         return Contact(index, time, kind, at_fault, _delta_v(ego, tv))
 
     def _cut_in(self, index: int, time: float) -> bool:

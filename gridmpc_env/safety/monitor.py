@@ -47,7 +47,7 @@ import numpy as np
 
 from gridmpc_env.ev_models import bicycle_step, point_mass_step, speed_limited_accel
 from gridmpc_env.safety import reach
-from gridmpc_env.safety.contact import STOPPED_SPEED
+from gridmpc_env.safety.contact import STOPPED_SPEED, spans_lanes
 from gridmpc_env.vehicles import SLOW_SPEED
 
 MAX_TIME = 60.0
@@ -129,7 +129,7 @@ class SafetyMonitor:
         path = self.rollout(fallback)
         states = np.array([tv.state for tv in tvs], dtype=float)
         sizes = np.array([[tv.LENGTH, tv.WIDTH] for tv in tvs], dtype=float)
-        bad = self._violations(path, states, sizes)  # (n_tv, K + 1)
+        bad = self._violations(path, states, sizes)  # (n_tv, K + 1, front / side)
         if not bad.any():
             return Verdict(True)
         first = int(np.argmax(bad.any(axis=(0, 2))))
@@ -186,8 +186,7 @@ class SafetyMonitor:
         scale = 1.0 / (1.0 - np.asarray(self.geometry.curvature(s)) * d)  # s-units per metre
         half_s = (cfg.length / 2 * c + cfg.width / 2 * sn) * scale
         half_d = cfg.length / 2 * sn + cfg.width / 2 * c
-        width = self.geometry.lane_width
-        spans = np.floor((d - half_d + 1e-9) / width) != np.floor((d + half_d - 1e-9) / width)  # as spans_lanes
+        spans = spans_lanes(d, half_d, self.geometry.lane_width)
         t = np.arange(len(s)) * self.dt_sub
         return EVPath(t, s, d, s + half_s, s - half_s, half_d, spans)
 
