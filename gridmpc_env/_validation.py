@@ -105,7 +105,12 @@ def _coerce_scalar(hint: Any, value: Any, path: str) -> Any:
             raise ConfigError(f"{path}: must be finite, got {value!r}")
         return float(value)
     if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+            or value != int(value)
+        ):
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
         return int(value)
     if hint is bool:

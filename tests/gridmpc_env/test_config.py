@@ -110,3 +110,9 @@ def test_bad_action_names_the_problem(action, message: str) -> None:
 def test_bad_render_mode() -> None:
     with pytest.raises(ValueError, match="render_mode"), pytest.warns(UserWarning, match="render_mode"):
         gym.make("gridmpc-highway-v0", render_mode="video")
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+def test_an_integer_key_refuses_nan_and_infinity_by_name(value: float) -> None:
+    with pytest.raises(ValueError, match=r"policy_frequency: expected an integer"):
+        EnvConfig.from_dict({"policy_frequency": value})
