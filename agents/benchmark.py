@@ -29,6 +29,7 @@ from scipy import stats
 
 from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name
 from agents.atomic import write_text_atomic
+from agents.campaign_report import number
 from agents.episode import run_episode
 from agents.metrics import LABELS, METRICS, episode_metrics
 from gridmpc_env import load_scenario
@@ -191,7 +192,7 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
         ok = [r for r in group if r["status"] == "ok"]
         entry: dict[str, Any] = {"episodes": len(group), "errors": len(group) - len(ok)}
         for metric in METRICS:
-            values = np.array([_number(r.get(metric)) for r in ok], dtype=float)
+            values = np.array([number(r, metric) for r in ok], dtype=float)
             values = values[np.isfinite(values)]
             if values.size == 0:
                 entry[metric] = {"mean": math.nan, "ci95": math.nan, "n": 0}
@@ -204,11 +205,6 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
             entry[metric] = {"mean": mean, "ci95": half, "low": low, "high": high, "n": int(values.size)}
         summary[name] = entry
     return summary
-
-
-def _number(value: Any) -> float:
-    """A CSV cell as a number (empty or missing: NaN)."""
-    return math.nan if value in ("", None) else float(value)
 
 
 def summary_markdown(summary: dict[str, dict[str, Any]]) -> str:
@@ -384,9 +380,6 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
 def _expand(named: Sequence[str], suite: Suite) -> tuple[list[str], dict[str, int]]:
     """The scenarios to run, with every family that sweeps TV behaviours written out once
     per behaviour, and the episodes of each (a family's count goes to each behaviour)."""
-    for scenario in named:
-        if is_family(scenario):
-            load_family(scenario)  # raises naming the family, the option or the bad key
     counts = suite.episode_counts()
     scenarios, per_scenario = [], {}
     for name in named:

@@ -150,8 +150,13 @@ def check_interval(bounds: tuple[float, float], field: str, *, strict: bool = Tr
 
 
 def as_dict(settings: Any) -> dict[str, Any]:
-    """Plain nested dict/list form of a settings dataclass (YAML- and JSON-friendly)."""
-    return _plain(dataclasses.asdict(settings))
+    """Plain nested dict/list form of a settings dataclass (YAML- and JSON-friendly), without
+    its fields that are not config keys (``metadata={"config": False}``)."""
+    data = _plain(dataclasses.asdict(settings))
+    for f in dataclasses.fields(settings):
+        if not f.metadata.get("config", True):
+            data.pop(f.name, None)
+    return data
 
 
 def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:

@@ -447,9 +447,7 @@ class EnvConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict with the ranges and choices as written (round-trips through :meth:`from_dict`)."""
-        data = as_dict(self)
-        data.pop("draws", None)
-        return draws.substitute(data, {d.path: d.written for d in self.draws})
+        return draws.substitute(as_dict(self), {d.path: d.written for d in self.draws})
 
     @property
     def per_episode(self) -> bool:
@@ -467,10 +465,7 @@ class EnvConfig:
         """
         if not self.per_episode:
             return self
-        data = as_dict(self)
-        data.pop("draws", None)
-        data = draws.apply(data, self.draws, rng)
-        return build(EnvConfig, placement.place(data, rng))
+        return build(EnvConfig, placement.place(draws.apply(as_dict(self), self.draws, rng), rng))
 
 
 DRAWABLE_SECTIONS: dict[str, tuple[type, tuple[str, ...] | None]] = {

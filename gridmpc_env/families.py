@@ -195,12 +195,14 @@ def load_family(name_or_path: str | Path) -> ScenarioFamily:
 
 def expand_families(scenarios: list[str]) -> list[str]:
     """The runner's scenarios with every family that sweeps TV behaviours written out once
-    per behaviour (``family:<name>:tv_behaviour=<b>``); other names as they are."""
+    per behaviour (``family:<name>:tv_behaviour=<b>``); other names as they are.
+
+    Every family is loaded on the way, so a bad name, option or key raises naming it."""
     out: list[str] = []
     for name in scenarios:
-        if is_family(name) and parse_family(name)[1] is None:
+        if is_family(name):
             family = load_family(name)
-            if family.tv_behaviours:
+            if parse_family(name)[1] is None and family.tv_behaviours:
                 out += [f"{name}:{BEHAVIOUR_KEY}={b}" for b in family.tv_behaviours]
                 continue
         out.append(name)

@@ -23,25 +23,25 @@ from typing import Any
 from agents import benchmark, campaign_report
 from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
+from agents.campaign_report import number
 
 NEAR_GAP = 2.0
 """Near miss: the smallest distance between the bodies below this [m]."""
-_num = campaign_report.number
 NEAR_TTC = 1.5
 """Near miss: smallest time-to-collision below this [s]."""
 
 
 def group_of(row: dict[str, Any]) -> str:
-    road = "curved" if abs(_num(row, "curvature")) > 0 else "straight"
+    road = "curved" if abs(number(row, "curvature")) > 0 else "straight"
     return f"{road}, {row['lanes']} lanes, {row['ego_model']}"
 
 
 def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     t = campaign_report.tally(rows)
     ok = campaign_report.ok_rows(rows)
-    mean = lambda key: sum(_num(r, key) for r in ok) / len(ok) if ok else math.nan  # noqa: E731
-    fmpc = [_num(r, "fmpc_feasible_rate") for r in ok if math.isfinite(_num(r, "fmpc_feasible_rate"))]
-    uncertified = [_num(r, "uncertified_steps") for r in ok if math.isfinite(_num(r, "uncertified_steps"))]
+    mean = lambda key: sum(number(r, key) for r in ok) / len(ok) if ok else math.nan  # noqa: E731
+    fmpc = [number(r, "fmpc_feasible_rate") for r in ok if math.isfinite(number(r, "fmpc_feasible_rate"))]
+    uncertified = [number(r, "uncertified_steps") for r in ok if math.isfinite(number(r, "uncertified_steps"))]
     return {
         "episodes": t["episodes"],
         "errors": t["errors"],
@@ -49,8 +49,8 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         "at_fault": t["at_fault"],
         "from_behind": t["kinds"]["from_behind"],
         "offroad": t["offroad"],
-        "near_misses": sum(_num(r, "min_distance") < NEAR_GAP or _num(r, "min_ttc") < NEAR_TTC for r in ok),
-        "failsafe_episodes": sum(_num(r, "failsafe_rate") > 0 for r in ok),
+        "near_misses": sum(number(r, "min_distance") < NEAR_GAP or number(r, "min_ttc") < NEAR_TTC for r in ok),
+        "failsafe_episodes": sum(number(r, "failsafe_rate") > 0 for r in ok),
         "failsafe_rate": mean("failsafe_rate"),
         "smpc_feasible_rate": mean("smpc_feasible_rate"),
         "fmpc_feasible_rate": sum(fmpc) / len(fmpc) if fmpc else math.nan,
@@ -113,7 +113,7 @@ def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
         x = np.arange(len(groups)) + (j - (len(agents) - 1) / 2) * width
         axes[0].bar(x, rates, width, yerr=[lows, highs], capsize=2, label=agent)
         for key, ax, limit in (("min_distance", axes[1], NEAR_GAP), ("min_ttc", axes[2], NEAR_TTC)):
-            values = np.sort([_num(r, key) for r in ok if r["agent"] == agent and math.isfinite(_num(r, key))])
+            values = np.sort([number(r, key) for r in ok if r["agent"] == agent and math.isfinite(number(r, key))])
             if values.size:
                 ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", label=agent)
             ax.axvline(limit, color="grey", ls=":", lw=1)
