@@ -49,6 +49,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
       braking in its lane for agents without one) could hit a TV it would be blamed for
       (``gridmpc_env.safety.monitor``); ``first_violation_time`` [s] of the first.
     - ``emergency_rate``: steps on emergency braking (no valid failsafe); NaN for other agents.
+      No planner mode brakes as an emergency yet (the failsafe issue adds it), so it reads 0.
     - ``start_redraws`` / ``placement_redraws``: draws redone at reset (start without a safe
       fallback / invalid placement).
     """

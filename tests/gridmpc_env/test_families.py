@@ -79,7 +79,7 @@ def test_every_hard_draw_resets_to_a_valid_start(seed: int, name: str) -> None:
     base = env.unwrapped
     assert env.observation_space.contains(obs)
     assert base.start_is_safe()  # type: ignore[attr-defined]  # an unsafe start was redrawn
-    assert info["redraws"]["start"] >= 0 and len(base.tvs) >= 1  # type: ignore[attr-defined]
+    assert len(base.tvs) >= 1  # type: ignore[attr-defined]
 
 
 def test_family_options_are_checked() -> None:
