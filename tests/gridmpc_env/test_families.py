@@ -75,7 +75,7 @@ def test_hard_families_sweep_both_behaviours_over_both_models_and_roads(name: st
 def test_every_hard_draw_resets_to_a_valid_start(seed: int, name: str) -> None:
     family = load_family(name)
     env = gym.make("gridmpc-highway-v0", scenario=family.base, config=family.sample(seed, "non_reactive"))
-    obs, info = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed)
     base = env.unwrapped
     assert env.observation_space.contains(obs)
     assert base.start_is_safe()  # type: ignore[attr-defined]  # an unsafe start was redrawn
