@@ -43,7 +43,7 @@ EXECUTORS = ("local", "ray")
 BINARY_METRICS = ("collision", "collision_at_fault", "offroad")
 """Per-episode 0/1 outcomes: their interval is Wilson's score interval, not the t interval."""
 KEY = ("scenario", "agent", "episode")
-VARIANT = ("lanes", "curvature", "ego_model", "tvs", "tv_behaviour")
+VARIANT = ("lanes", "curvature", "ego_model", "tvs", "tv_behaviour", "tv_bounds")
 """What an episode drove (for a family, ``family:<name>``, its seed's draw): lanes, road
 curvature [1/m], EV model, number of TVs, how they drove."""
 COLUMNS = (*KEY, "seed", "status", "error", *VARIANT, *METRICS, *LABELS)
@@ -126,9 +126,11 @@ def run_job(job: Job) -> dict[str, Any]:
         scenario, overrides = job.scenario, None
         if is_family(job.scenario):
             family = load_family(job.scenario)
-            behaviour = parse_family(job.scenario)[1]
-            scenario, overrides = family.base, family.sample(job.seed, behaviour)
-            row.update(ScenarioFamily.describe(overrides), tv_behaviour=behaviour or "")
+            options = parse_family(job.scenario)
+            scenario, overrides = family.base, family.sample(job.seed, options.behaviour, options.bounds)
+            row.update(
+                ScenarioFamily.describe(overrides), tv_behaviour=options.behaviour or "", tv_bounds=options.bounds or ""
+            )
         elif is_stock(job.scenario):
             row.update(stock_variant(job.scenario))
         else:

@@ -18,9 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.settings import LanePolicySettings
-from gridmpc_env.observation import TV_FEATURES
-
-_TV = {name: i for i, name in enumerate(TV_FEATURES)}
+from gridmpc_env.observation import TV_COLUMN
 
 
 class ReferenceLanePolicy:
@@ -44,11 +42,11 @@ class ReferenceLanePolicy:
 
     def update(self, ev_s: float, tvs: np.ndarray, ev_speed: float = 0.0, reference_speed: float = np.inf) -> int:
         """The reference lane for this step, from the observation's ``tvs`` rows."""
-        present = tvs[:, _TV["presence"]] > 0
+        present = tvs[:, TV_COLUMN["presence"]] > 0
         slots = np.flatnonzero(present)
-        s = tvs[:, _TV["s"]]
-        v = tvs[:, _TV["v_s"]]
-        lanes = np.array([self.lane_of(d) for d in tvs[:, _TV["d"]]])
+        s = tvs[:, TV_COLUMN["s"]]
+        v = tvs[:, TV_COLUMN["v_s"]]
+        lanes = np.array([self.lane_of(d) for d in tvs[:, TV_COLUMN["d"]]])
         cfg = self.settings
         # Rule 2: in front of the passed TV, on its lane.
         if self.passing is not None:

@@ -35,25 +35,34 @@ class MPCSolution(NamedTuple):
 
 
 class Terminal(NamedTuple):
-    """The FMPC's terminal safe set (thesis 3.3)."""
+    """The FMPC's terminal safe set (thesis 3.3, as :mod:`agents.terminal_set` builds it)."""
 
     max_speed: float
-    """Speed of the nearest TV ahead in the EV's lane, v_TV* [m/s] (inf if none)."""
-    max_s: float
-    """The EV must end behind the TVs that may cut in and that it stays behind, by their
-    stopping distance: s_N + speed_slope * v_N <= max_s [m]."""
+    """Upper bound on v_N [m/s] (the speed the stopping rows hold up to; the thesis' v_TV*
+    with ``terminal_speed_cap``)."""
+    rows: np.ndarray
+    """(m, 2) rows (c_j, b_j) of s_N + c_j v_N <= b_j [s, m]: the EV can still stop behind
+    every TV and phantom it ends behind."""
     min_s: float
-    """... and ahead of those it is passing: s_N >= min_s [m] (road frame)."""
+    """... and ends ahead of those it is passing: s_N >= min_s [m] (road frame)."""
     steering: float
     """Steering that follows the lane (0 on straight roads) [rad] (bicycle)."""
     heading: float
     """Heading error that follows the lane (0 on straight roads) [rad] (bicycle)."""
-    speed_slope: float = 0.0
-    """Metres of gap per m/s of terminal speed the stopping distance needs [s]."""
+    d_band: tuple[float, float] = (-np.inf, np.inf)
+    """Range of d_N: near the centre of the lane the set belongs to [m]."""
 
     def s_excess(self, s: float, v: float) -> float:
-        """How far (s, v) lies beyond the set's rear bound s_N + c v_N <= max_s [m] (< 0: inside)."""
-        return float(s + self.speed_slope * v - self.max_s)
+        """How far (s, v) lies beyond the stopping rows [m] (< 0: inside; -inf: no rows)."""
+        if not len(self.rows):
+            return -np.inf
+        return float(np.max(s + self.rows[:, 0] * v - self.rows[:, 1]))
+
+    def rear_at(self, v: float) -> float:
+        """The largest s_N the rows allow at terminal speed v [m] (inf: no rows)."""
+        if not len(self.rows):
+            return np.inf
+        return float(np.min(self.rows[:, 1] - self.rows[:, 0] * v))
 
 
 class GridMPC:
@@ -87,7 +96,7 @@ class GridMPC:
         guess: tuple[np.ndarray, np.ndarray],
         terminal: Terminal | None = None,
         rng: np.random.Generator | None = None,
-        rear_bound: tuple[float, float] | None = None,
+        rear_bound: np.ndarray | None = None,
     ) -> MPCSolution:
         """Solve from x0 on ``regions`` (one per step 1..N) toward (d_ref, v_ref).
 
@@ -96,8 +105,8 @@ class GridMPC:
                 warm-start from (the shifted previous solution).
             terminal: the terminal set (FMPC) or None (SMPC).
             rng: source of the fault-injection draws.
-            rear_bound: (c, b) of s_N + c v_N <= b without the rest of a terminal set (the
-                SMPC's end: it may still stop behind the TVs ahead); ``terminal`` has its own.
+            rear_bound: rows (c, b) of s_N + c v_N <= b without the rest of a terminal set
+                (the SMPC's end: it may still stop behind the TVs ahead); ``terminal`` has its own.
         """
         start = time.perf_counter()
         n, model = self.n, self.model
@@ -117,9 +126,9 @@ class GridMPC:
         region_b = regions.b - np.abs(regions.a[..., 0]) * half_s[:, None] - np.abs(regions.a[..., 1]) * half_d[:, None]
         x_ref = np.tile([0.0, v_ref, d_ref, 0.0], (n, 1))
         bounds_x, bounds_u = self._bounds(terminal)
-        terminal_row = None if rear_bound is None else (rear_bound[0], rear_bound[1] - s0)
+        rows = rear_bound if terminal is None else terminal.rows
+        terminal_rows = None if rows is None else np.asarray(rows, dtype=float).reshape(-1, 2) - [0.0, s0]
         if terminal is not None:
-            terminal_row = (terminal.speed_slope, terminal.max_s - s0)
             bounds_x[0][-1, 0] = terminal.min_s - s0
             if isinstance(model, BicycleModel):
                 x_ref[-1, 3] = terminal.heading
@@ -136,7 +145,7 @@ class GridMPC:
                 regions.a,
                 region_b,
                 guess=(x_bar[1:], u_bar),
-                terminal_row=terminal_row,
+                terminal_rows=terminal_rows,
             )
             iterations += result.iterations
             if not result.solved:
@@ -149,30 +158,51 @@ class GridMPC:
         if fault:  # an injected timeout: the solve ran, its result missed the deadline
             return self._fail("injected solver timeout", start, iterations)
         x = model.rollout(x0, u, s0)
-        violation = self._violation(x, u, regions, bounds_x, bounds_u, terminal_row)
+        violation = self._violation(x, u, regions, bounds_x, bounds_u, terminal_rows)
         if violation:
             return self._fail(f"verification: {violation}", start, iterations, u, x + shift)
         return MPCSolution(True, u, x + shift, "", (time.perf_counter() - start) * 1e3, iterations)
 
-    def _bounds(self, terminal: Terminal | None):
+    def verify(self, x0: np.ndarray, u: np.ndarray, regions: Regions, terminal: Terminal | None) -> str:
+        """What the EXACT model, driven by ``u`` from x0, violates of ``regions``, the state and
+        input bounds and ``terminal`` ('' if nothing): the re-check of a stored failsafe on a
+        new observation. The terminal set's lateral pins (v_d = 0 or the lane's heading and
+        steering) are left out: the sequence continues with the terminal law, not an FMPC."""
+        if not regions.valid.all():
+            return f"no admissible region at step {int(np.argmin(regions.valid)) + 1}"
+        s0 = float(x0[0])
+        shift = np.array([s0, 0.0, 0.0, 0.0])
+        regions = regions._replace(b=regions.b - regions.a[..., 0] * s0)
+        x = self.model.rollout(x0 - shift, u, s0)
+        bounds_x, bounds_u = self._bounds(terminal, pinned=False)
+        rows = None if terminal is None else np.asarray(terminal.rows, dtype=float).reshape(-1, 2) - [0.0, s0]
+        if terminal is not None:
+            bounds_x[0][-1, 0] = terminal.min_s - s0
+        return self._violation(x, u, regions, bounds_x, bounds_u, rows)
+
+    def _bounds(self, terminal: Terminal | None, pinned: bool = True):
         n, model = self.n, self.model
         x_lo, x_hi = np.tile(model.x_min, (n, 1)), np.tile(model.x_max, (n, 1))
         u_lo, u_hi = np.tile(model.u_min, (n, 1)), np.tile(model.u_max, (n, 1))
         if terminal is not None:
             x_hi[-1, 1] = min(x_hi[-1, 1], max(terminal.max_speed, model.x_min[1]))
-            if isinstance(model, BicycleModel):
+            x_lo[-1, 2] = max(x_lo[-1, 2], terminal.d_band[0])
+            x_hi[-1, 2] = min(x_hi[-1, 2], terminal.d_band[1])
+            if pinned and isinstance(model, BicycleModel):
                 x_lo[-1, 3] = x_hi[-1, 3] = terminal.heading
                 u_lo[-1, 1] = u_hi[-1, 1] = terminal.steering
-            else:
+            elif pinned:
                 x_lo[-1, 3] = x_hi[-1, 3] = 0.0  # v_d = 0 in the terminal set
         return (x_lo, x_hi), (u_lo, u_hi)
 
-    def _violation(self, x, u, regions: Regions, bounds_x, bounds_u, terminal_row=None) -> str:
+    def _violation(self, x, u, regions: Regions, bounds_x, bounds_u, terminal_rows=None) -> str:
         """What the exact trajectory violates beyond the tolerance ('' if nothing)."""
         tol = self.settings.constraint_tolerance
         states = x[1:]
-        if terminal_row is not None and states[-1, 0] + terminal_row[0] * states[-1, 1] > terminal_row[1] + tol:
-            return "terminal set: too close behind a TV for the terminal speed"
+        if terminal_rows is not None and len(terminal_rows):
+            excess = states[-1, 0] + terminal_rows[:, 0] * states[-1, 1] - terminal_rows[:, 1]
+            if np.max(excess) > tol:
+                return "terminal set: too close behind a TV or phantom to stop"
         if np.any(states < bounds_x[0] - tol) or np.any(states > bounds_x[1] + tol):
             k = int(np.argmax(np.any((states < bounds_x[0] - tol) | (states > bounds_x[1] + tol), axis=1)))
             return f"state bounds at step {k + 1}"

@@ -7,7 +7,8 @@ u in R^2. Constraints, in this row order:
 2. state bounds on x_1 .. x_N (terminal-set bounds go here too),
 3. input bounds on u_0 .. u_{N-1},
 4. the admissible region of every step, a_kr . [s_k, d_k] <= b_kr, r = 1..4 (eq. 2.14g),
-5. one terminal row s_N + c v_N <= b (the FMPC's terminal set; inactive for the SMPC).
+5. :data:`TERMINAL_ROWS` rows s_N + c_j v_N <= b_j (the FMPC's terminal set, the SMPC's
+   optional rear bound; unused rows inactive).
 
 The sparsity never changes: dynamics blocks are stored dense (explicit zeros included)
 so that time-varying linearizations only update values.
@@ -25,6 +26,8 @@ from agents.settings import SolverSettings
 
 NX, NU, NR = 4, 2, 4
 """State size, input size, half-spaces per region."""
+TERMINAL_ROWS = 8
+"""Rows of the terminal condition on (s_N, v_N) (the stopping condition's pieces)."""
 _SOLVED = {int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)}
 
 
@@ -141,8 +144,9 @@ class MPCQP:
                 row = self.row_region + k * NR + r
                 add("Rs", (k, r), row, self.xi(k + 1) + 0)
                 add("Rd", (k, r), row, self.xi(k + 1) + 2)
-        add("Ts", (), self.row_terminal, self.xi(n) + 0)
-        add("Tv", (), self.row_terminal, self.xi(n) + 1)
+        for j in range(TERMINAL_ROWS):
+            add("Ts", (j,), self.row_terminal + j, self.xi(n) + 0)
+            add("Tv", (j,), self.row_terminal + j, self.xi(n) + 1)
         return np.array(rows), np.array(cols), slots
 
     def _fixed_values(self) -> None:
@@ -161,7 +165,7 @@ class MPCQP:
         region_a: np.ndarray,
         region_b: np.ndarray,
         guess: tuple[np.ndarray, np.ndarray] | None = None,
-        terminal_row: tuple[float, float] | None = None,
+        terminal_rows: np.ndarray | None = None,
     ) -> QPResult:
         """Update the numbers and solve.
 
@@ -173,7 +177,8 @@ class MPCQP:
             bounds_u: lower / upper bounds on u_0..u_{N-1}, each (N, 2).
             region_a, region_b: half-spaces per step, (N, 4, 2) and (N, 4).
             guess: (x_1..x_N, u_0..u_{N-1}) to warm-start from.
-            terminal_row: (c, b) of s_N + c v_N <= b; None leaves the row inactive.
+            terminal_rows: (m, 2) rows (c_j, b_j) of s_N + c_j v_N <= b_j, m <= TERMINAL_ROWS;
+                None or fewer leave the rest inactive.
         """
         a_k, b_k, c_k = dynamics
         n = self.n
@@ -192,9 +197,13 @@ class MPCQP:
         up[self.row_input : self.row_region] = bounds_u[1].ravel()
         lo[self.row_region :] = -np.inf
         up[self.row_region : self.row_terminal] = region_b.ravel()
-        slope, bound = (0.0, np.inf) if terminal_row is None else terminal_row
-        v[self.slots["Tv"][()]] = slope
-        up[self.row_terminal] = bound
+        rows = np.zeros((0, 2)) if terminal_rows is None else np.asarray(terminal_rows, dtype=float).reshape(-1, 2)
+        if len(rows) > TERMINAL_ROWS:
+            raise ValueError(f"at most {TERMINAL_ROWS} terminal rows, got {len(rows)}")
+        for j in range(TERMINAL_ROWS):
+            slope, bound = rows[j] if j < len(rows) else (0.0, np.inf)
+            v[self.slots["Tv"][(j,)]] = slope
+            up[self.row_terminal + j] = bound
         if np.any(lo > up) or np.any(up == -np.inf) or np.any(lo == np.inf):  # an empty set: infeasible, no solve
             nan = np.full(self.n_z, np.nan)
             return QPResult(nan[: self.n_x].reshape(n, NX), nan[self.n_x :].reshape(n, NU), "empty bounds", False, 0)

@@ -114,7 +114,7 @@ class PlannerSettings:
     terminal_brake: float | None = None
     """Largest deceleration of the terminal control law past the failsafe sequence [m/s^2];
     None: the EV's own braking bound (``ego.accel``). The terminal set's gap is sized for it
-    (``GridMPCAgent._braking_margin``): the harder the EV brakes, the closer it may follow."""
+    (``TerminalSets.braking_margin``): the harder the EV brakes, the closer it may follow."""
     acceptance_margin: float = 2.0
     """The FMPC that certifies an SMPC input ends this far inside the terminal set's s-range
     [m], so that the state stays clear of the edge where the only failsafe brakes fully."""
@@ -126,9 +126,33 @@ class PlannerSettings:
     FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and
     being braked by the failsafe. False is the thesis' SMPC, which closes in to the lane
     policy's 20 m and swerves; use it with ``lane_policy.headway``."""
+    speed_governor: bool = True
+    """Lower the SMPC's speed reference to the fastest cruise whose end the FMPC's terminal set
+    accepts (the EV slows in time for a car that may cut in or brake, or for the end of
+    what it can see); False is the thesis' SMPC, which tracks the reference speed."""
+    governor_brake: float = 1.5
+    """The governor's speed is the fastest from which braking this hard through the SMPC's
+    horizon ends in the terminal set [m/s^2]; 0 asks it of a cruise (more failsafe braking
+    to spare, lower speed)."""
     keep_lane_retry: bool = False
     """If the SMPC toward another reference lane is infeasible, solve it once more keeping
     the EV's lane (the lane change waits); False gives such steps to the failsafe."""
+    phantoms: bool = True
+    """Hold the failsafe against a stopped obstacle just beyond the detection range in every
+    lane (fail-safe planning's standard assumption: the sensors cannot tell that road free).
+    False is the thesis', which plans on what it sees only."""
+    phantom_length: float = 5.0
+    """Length assumed of an unseen obstacle [m]: its centre may be just beyond the range, its
+    rear half this closer. 5 m: the longest vehicle of our scenarios; traffic with trucks
+    needs more (16.5 m: the longest articulated vehicle EU Directive 96/53/EC allows)."""
+    terminal_speed_cap: bool = False
+    """Also bound v_N by the slowest TV the terminal set holds the EV behind (the thesis'
+    v_N <= v_TV*, 3.3); False lets the stopping condition alone decide, which a failsafe
+    can reach within its horizon whenever stopping is physically possible."""
+    beside_margin: float = 0.5
+    """A TV counts as beside the EV (it may not cut in ahead of it) only if its rear is this
+    far behind the EV's front [m]: the road frame's scale on curves and the EV's heading move
+    the bodies' extents by tenths of a metre."""
     terminal_gap: float = 1.0
     """Bumper gap the FMPC's terminal state keeps behind a TV that may cut in [m]."""
     cut_in_margin: float = 0.6
@@ -148,6 +172,9 @@ class PlannerSettings:
         check(self.edge_margin > tol, "edge_margin", f"must exceed solver.constraint_tolerance ({tol})")
         check(self.acceptance_margin >= 0, "acceptance_margin", f"must be >= 0 m, got {self.acceptance_margin}")
         check(self.terminal_gap >= 0, "terminal_gap", f"must be >= 0 m, got {self.terminal_gap}")
+        check(self.phantom_length > 0, "phantom_length", f"must be > 0 m, got {self.phantom_length}")
+        check(self.beside_margin >= 0, "beside_margin", f"must be >= 0 m, got {self.beside_margin}")
+        check(self.governor_brake >= 0, "governor_brake", f"must be >= 0 m/s^2, got {self.governor_brake}")
         check(self.cut_in_margin >= 0, "cut_in_margin", f"must be >= 0 m, got {self.cut_in_margin}")
 
     @classmethod

@@ -169,6 +169,11 @@ class TVModelConfig:
     """Noise is truncated at this many std, w_max = noise_truncation * noise_std [-]."""
     lqr: LQRWeights = field(default_factory=LQRWeights)
     """LQR weights of the TV controller."""
+    lane_changes: Literal["any", "announced"] = "any"
+    """What planners may assume of the TVs' lateral motion. ``announced``: a TV changes
+    lanes only by the maneuvers its observation announces (``p_lc``, ``lc_d``), the thesis'
+    Assumption 5, which the thesis presets' TVs obey. ``any``: a TV may move across the road
+    at any time within its lateral bounds (what the safety monitor assumes)."""
     observation_noise: bool = False
     """Add bounded measurement noise to the observed TV states (eq. 3.15)."""
     observation_noise_std: tuple[float, float, float, float] = (0.1, 0.0, 0.05, 0.0)
@@ -263,6 +268,10 @@ class ObservationConfig:
     """Number of TV slots in ``tvs`` [-]; TV i always fills slot i."""
     grid: GridSettings = field(default_factory=GridSettings)
     """Grid of the ``occupancy`` window; the planner reads it too."""
+    beyond_range: Literal["unknown", "free"] = "unknown"
+    """What planners may assume beyond the detection range. ``unknown``: anything, a stopped
+    car just beyond it too (fail-safe planning's assumption). ``free``: nothing is there (a
+    map or V2X could tell; the thesis presets, whose TVs are all scripted and seen)."""
 
     def __post_init__(self) -> None:
         check(self.max_tvs >= 1, "max_tvs", f"must be >= 1, got {self.max_tvs}")

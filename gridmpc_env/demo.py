@@ -18,9 +18,7 @@ import numpy as np
 
 import gridmpc_env
 from gridmpc_env.env import unwrap
-from gridmpc_env.observation import TV_FEATURES
-
-_TV = {name: i for i, name in enumerate(TV_FEATURES)}
+from gridmpc_env.observation import TV_COLUMN
 
 
 class LaneKeepingDriver:
@@ -39,11 +37,11 @@ class LaneKeepingDriver:
         s, d, v_s, v_d, _v, phi = obs["ego"].astype(float)
         target_speed = base.config.ego.reference_speed
         tvs = obs["tvs"]
-        lane_of_tv = [base.geometry.lane_index(float(row[_TV["d"]])) for row in tvs]
+        lane_of_tv = [base.geometry.lane_index(float(row[TV_COLUMN["d"]])) for row in tvs]
         for row, lane in zip(tvs, lane_of_tv, strict=False):
-            gap = row[_TV["s"]] - s - base.config.ego.length
-            if row[_TV["presence"]] > 0 and lane == self.lane and gap > -base.config.ego.length:
-                target_speed = min(target_speed, row[_TV["v_s"]] + (gap - self.TIME_GAP * v_s) / 4.0)
+            gap = row[TV_COLUMN["s"]] - s - base.config.ego.length
+            if row[TV_COLUMN["presence"]] > 0 and lane == self.lane and gap > -base.config.ego.length:
+                target_speed = min(target_speed, row[TV_COLUMN["v_s"]] + (gap - self.TIME_GAP * v_s) / 4.0)
         accel = 0.8 * (target_speed - v_s)
         d_error = d - float(base.geometry.lane_centre(self.lane))
         if base.config.ego.model == "point_mass":

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -36,6 +36,17 @@ BEHAVIOURS: dict[str, dict[str, bool]] = {
 vehicle, the EV included), or non-reactive ones (the thesis' TV model: they ignore the EV,
 but still follow and give way to each other)."""
 BEHAVIOUR_KEY = "tv_behaviour"
+BOUNDS_KEY = "tv_bounds"
+"""Family option naming a TV bound preset, ``configs/tv_bounds/<name>.yaml`` (its
+``tv_model`` section goes on every draw): ``family:<name>:tv_bounds=realistic``."""
+
+
+class FamilyName(NamedTuple):
+    """``family:<name>[:tv_bounds=<preset>][:tv_behaviour=<b>]`` taken apart."""
+
+    name: str
+    behaviour: str | None = None
+    bounds: str | None = None
 
 
 @dataclass(frozen=True)
@@ -100,9 +111,11 @@ class ScenarioFamily:
             except ConfigError as err:
                 raise ConfigError(f"scenario: {err} (with {lanes} lanes)") from None
 
-    def sample(self, seed: int, behaviour: str | None = None) -> dict[str, Any]:
+    def sample(self, seed: int, behaviour: str | None = None, bounds: str | None = None) -> dict[str, Any]:
         """Env config overrides of episode ``seed`` (for ``gym.make(base, config=...)``),
-        with TV ``behaviour`` (one of ``tv_behaviours``; None: ``tv_behaviour``)."""
+        with TV ``behaviour`` (one of ``tv_behaviours``; None: ``tv_behaviour``) and the TV
+        bound preset ``bounds`` (``configs/tv_bounds``; None: the scenario's bounds). The
+        preset changes the TVs only, never the draws: the same seed, the same episode."""
         rng = np.random.default_rng([seed, 0x5AFE])  # independent of the env's own stream
         lanes = int(rng.integers(self.lanes[0], self.lanes[1] + 1))
         road: dict[str, Any] = {"lanes": lanes, "curvature": 0.0, "curve_start": 0.0, "length": 2000.0}
@@ -117,6 +130,8 @@ class ScenarioFamily:
         count = int(rng.integers(self.tvs[0], self.tvs[1] + 1)) if self.tvs is not None else None
         overrides = self._overrides(lanes, model, ev_lane, count, behaviour)
         overrides["road"] = deep_merge(overrides.get("road", {}), road)
+        if bounds is not None:
+            overrides = deep_merge(overrides, load_tv_bounds(bounds))
         return overrides
 
     def _overrides(self, lanes: int, model: str, ev_lane: int, count: int | None, behaviour: str | None,
@@ -166,26 +181,39 @@ def is_family(name: str) -> bool:
     return name.startswith(FAMILY_PREFIX)
 
 
-def parse_family(name: str) -> tuple[str, str | None]:
-    """``(family name, TV behaviour or None)`` of ``family:<name>[:tv_behaviour=<b>]``."""
+def parse_family(name: str) -> FamilyName:
+    """The family name and options of ``family:<name>[:tv_bounds=<p>][:tv_behaviour=<b>]``."""
     name = str(name)
     name = name[len(FAMILY_PREFIX) :] if is_family(name) else name
     base, *options = name.split(":")
-    behaviour = None
+    found: dict[str, str] = {}
     for option in options:
         key, sep, value = option.partition("=")
-        if not sep or key != BEHAVIOUR_KEY or value not in BEHAVIOURS:
+        if sep and key == BEHAVIOUR_KEY and value in BEHAVIOURS:
+            found["behaviour"] = value
+        elif sep and key == BOUNDS_KEY and value:
+            load_tv_bounds(value)  # raises naming the preset if there is none
+            found["bounds"] = value
+        else:
             raise ConfigError(
-                f"'{name}': bad family option '{option}' (use {BEHAVIOUR_KEY}=<{' | '.join(BEHAVIOURS)}>)"
+                f"'{name}': bad family option '{option}' (use {BEHAVIOUR_KEY}=<{' | '.join(BEHAVIOURS)}> "
+                f"or {BOUNDS_KEY}=<a preset in configs/tv_bounds>)"
             )
-        behaviour = value
-    return base, behaviour
+    return FamilyName(base, found.get("behaviour"), found.get("bounds"))
+
+
+def load_tv_bounds(name_or_path: str | Path) -> dict[str, Any]:
+    """The ``tv_model`` section of a TV bound preset (``configs/tv_bounds/<name>.yaml``)."""
+    data = read_yaml(resolve_config("tv_bounds", name_or_path, "TV bound preset"))
+    if set(data) != {"tv_model"}:
+        raise ConfigError(f"TV bound preset '{name_or_path}' must hold a tv_model section only, got {sorted(data)}")
+    return {"tv_model": dict(data["tv_model"])}
 
 
 def load_family(name_or_path: str | Path) -> ScenarioFamily:
     """A family by name (``configs/families``, with or without ``family:`` and options) or
     YAML path."""
-    name, behaviour = parse_family(str(name_or_path))
+    name, behaviour, _ = parse_family(str(name_or_path))
     path = resolve_config("families", name, "family")
     family = build(ScenarioFamily, read_yaml(path), path.stem)
     if behaviour is not None:
@@ -202,7 +230,7 @@ def expand_families(scenarios: list[str]) -> list[str]:
     for name in scenarios:
         if is_family(name):
             family = load_family(name)
-            if parse_family(name)[1] is None and family.tv_behaviours:
+            if parse_family(name).behaviour is None and family.tv_behaviours:
                 out += [f"{name}:{BEHAVIOUR_KEY}={b}" for b in family.tv_behaviours]
                 continue
         out.append(name)

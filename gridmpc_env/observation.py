@@ -17,6 +17,8 @@ EGO_FEATURES = ("s", "d", "v_s", "v_d", "speed", "heading")
 TV_FEATURES = ("presence", "s", "v_s", "d", "v_d", "length", "width", "p_lk", "p_lc", "lc_d")
 """Columns of ``obs['tvs']``; row i is TV i (zeros when absent or out of range). ``lc_d`` is
 the centre d of the lane the LC maneuver leads to [m] (the maneuver set the EV is told)."""
+TV_COLUMN = {name: i for i, name in enumerate(TV_FEATURES)}
+"""Column of each TV feature in ``obs['tvs']``: the one index map every reader of TV rows uses."""
 
 
 def validate_observation(obs: object, space: spaces.Dict, keys: Sequence[str] = ("ego", "tvs", "occupancy")) -> None:

@@ -14,9 +14,8 @@ import numpy as np
 from gymnasium import spaces
 
 from gridmpc_env.env import unwrap
-from gridmpc_env.observation import TV_FEATURES
+from gridmpc_env.observation import TV_COLUMN
 
-_TV = {name: i for i, name in enumerate(TV_FEATURES)}
 FEATURE_CLIP = 5.0
 """Normalized features are clipped to +-FEATURE_CLIP [-]."""
 CURVATURE_SCALE = 0.004
@@ -79,15 +78,15 @@ class RLObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray
         ego = [v_s / self._v_ref - 1.0, v_d, (d - self._half_width) / self._half_width, heading / 0.1]
         ego += [k / CURVATURE_SCALE for k in curvature]
         tvs = obs["tvs"].astype(float)
-        present = tvs[:, _TV["presence"]]
+        present = tvs[:, TV_COLUMN["presence"]]
         rel = np.stack(
             [
                 present,
-                present * (tvs[:, _TV["s"]] - s) / self._range,
-                present * (tvs[:, _TV["v_s"]] - v_s) / 10.0,
-                present * (tvs[:, _TV["d"]] - d) / self._lane_width,
-                present * tvs[:, _TV["v_d"]],
-                present * tvs[:, _TV["p_lc"]],
+                present * (tvs[:, TV_COLUMN["s"]] - s) / self._range,
+                present * (tvs[:, TV_COLUMN["v_s"]] - v_s) / 10.0,
+                present * (tvs[:, TV_COLUMN["d"]] - d) / self._lane_width,
+                present * tvs[:, TV_COLUMN["v_d"]],
+                present * tvs[:, TV_COLUMN["p_lc"]],
             ],
             axis=1,
         )

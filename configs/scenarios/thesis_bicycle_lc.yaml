@@ -5,6 +5,8 @@
 name: thesis_bicycle_lc
 duration: 30.0            # [s] the EV re-overtakes on the left by ~18 s
 traffic: null
+tv_model: {lane_changes: announced}  # the TVs follow their announced maneuvers (thesis Assumption 5)
+observation: {beyond_range: free}   # nothing beyond the detection range: every TV is scripted (and seen)
 ego:
   model: bicycle
   s: 10.0                 # x [m]

@@ -4,6 +4,8 @@
 name: thesis_curved_two_tv
 duration: 40.0            # [s] the EV passes TV2 (80 m ahead at 27 m/s) with margin
 traffic: null
+tv_model: {lane_changes: announced}  # the TVs follow their announced maneuvers (thesis Assumption 5)
+observation: {beyond_range: free}   # nothing beyond the detection range: every TV is scripted (and seen)
 road:
   lanes: 2
   lane_width: 3.5         # [m]

@@ -3,6 +3,8 @@
 name: thesis_linear_lk
 duration: 30.0            # [s] the EV passes the TV and returns to the right lane by ~22 s
 traffic: null             # fixed TVs below, no random traffic
+tv_model: {lane_changes: announced}  # the TVs follow their announced maneuvers (thesis Assumption 5)
+observation: {beyond_range: free}   # nothing beyond the detection range: every TV is scripted (and seen)
 ego:
   model: point_mass
   s: 10.0                 # x [m]

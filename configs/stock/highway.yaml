@@ -51,9 +51,10 @@ estimator:
   prior: 0.1                   # p_LC of a TV that shows no lateral motion [-]
   max_p_lc: 0.95
 planner:
-  # The SMPC follows a slower TV at the distance the FMPC accepts instead of closing in and
-  # being braked back by the failsafe (full throttle / full braking otherwise).
-  smpc_rear_bound: true
+  # The speed governor (on by default) makes the SMPC follow a slower TV at the distance the
+  # FMPC accepts instead of closing in and being braked back by the failsafe; the SMPC's
+  # rear bound on top of it only adds jerk here (6.6 against 3.3 m/s^3 in the test episode).
+  smpc_rear_bound: false
   keep_lane_retry: true        # a lane change without room yet waits in the EV's lane
   lane_policy:
     # The thesis changes lanes only for a TV less than 20 m ahead, but in this traffic the

@@ -15,12 +15,10 @@ from gridmpc_env.grid.prediction import TVPrediction, covariance_sequence, maneu
 from gridmpc_env.grid.region import Regions, admissible_regions, region_strips
 from gridmpc_env.grid.settings import GridSettings, RegionSettings
 from gridmpc_env.grid.worst_case import boxes_from_extremes, extreme_starts, worst_case_grid
-from gridmpc_env.observation import TV_FEATURES
+from gridmpc_env.observation import TV_COLUMN
 
 if TYPE_CHECKING:
     from gridmpc_env.tv_model import TVDynamics
-
-_TV = {name: i for i, name in enumerate(TV_FEATURES)}
 
 
 class PlannerGrids(NamedTuple):
@@ -103,12 +101,12 @@ class GridPipeline:
             dt: sampling time [s].
         """
         t0 = time.perf_counter()
-        rows = tvs[tvs[:, _TV["presence"]] > 0]
-        states = rows[:, [_TV["s"], _TV["v_s"], _TV["d"], _TV["v_d"]]].astype(float)
-        lengths, widths = rows[:, _TV["length"]], rows[:, _TV["width"]]
+        rows = tvs[tvs[:, TV_COLUMN["presence"]] > 0]
+        states = rows[:, [TV_COLUMN["s"], TV_COLUMN["v_s"], TV_COLUMN["d"], TV_COLUMN["v_d"]]].astype(float)
+        lengths, widths = rows[:, TV_COLUMN["length"]], rows[:, TV_COLUMN["width"]]
         n_tv = len(states)
         horizon = max(self.n_smpc, self.n_fmpc + fmpc_offset)
-        refs = maneuver_references(states, rows[:, _TV["lc_d"]], self.lane_width, self.lanes)
+        refs = maneuver_references(states, rows[:, TV_COLUMN["lc_d"]], self.lane_width, self.lanes)
         # One batched rollout: every maneuver's mean (eq. 3.5) and both worst-case extremes (3.3).
         extreme_xi, extreme_u = extreme_starts(states, self.dynamics, self.w_max)
         starts = np.concatenate([np.repeat(states, 2, axis=0), extreme_xi])
@@ -116,7 +114,7 @@ class GridPipeline:
         bias = np.concatenate([np.zeros((2 * n_tv, 2)), extreme_u])
         paths = self.dynamics.rollout(starts, horizon, references, bias)
         mean = paths[: 2 * n_tv].reshape(n_tv, 2, horizon + 1, 4)
-        weights = rows[:, [_TV["p_lk"], _TV["p_lc"]]].astype(float)
+        weights = rows[:, [TV_COLUMN["p_lk"], TV_COLUMN["p_lc"]]].astype(float)
         prediction = TVPrediction(mean, self._covariance(horizon), weights)
         boxes = boxes_from_extremes(paths[2 * n_tv : 3 * n_tv], paths[3 * n_tv :])
 

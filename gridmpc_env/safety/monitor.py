@@ -27,8 +27,10 @@ stopped EV is never at fault):
      entering it may brake at its bound, and it stays in the band as long as its lateral
      reach never misses the band. The EV violates if its front passes the smallest
      rear such a TV can have while the TV may still be in the band. A TV ahead in the
-     band, a stopped car beyond the sensor range, and a TV beside that may move in just
-     in front of the EV all count; so does a TV from behind that can overtake and cut in.
+     band, a stopped car beyond the sensor range, and a TV ahead in another lane that may
+     move in just in front of the EV all count. A TV that is beside or behind the EV (its rear behind
+     the EV's front), or that the EV has surely passed, may not cut in ahead of it: it would
+     cut in on the vehicle it overtakes (StVO 5(4); RSS's cut-in rule).
    - cut out: the space a TV could only reach by driving into the EV's rear, or into its
      side while the EV holds its lane (its body within one lane).
    - *side*: while the fallback's body spans two lanes (a lane change), any TV whose
@@ -219,7 +221,11 @@ class SafetyMonitor:
         """Samples at which the EV's front may pass the rear of a TV that entered its band
         legally (rear ahead of the EV's front, at its least speed there), then braked."""
         a_lo, a_hi, v_min, v_max = self.long
-        entry = lateral & (rear_hi >= path.front)
+        # Only a TV that may have stayed ahead of the EV's front all along may cut in: one the
+        # EV has surely passed, or that was beside or behind it, would cut in on a vehicle it
+        # overtakes (StVO 5(4); the cut-in rule of RSS, Shalev-Shwartz et al. 2017).
+        ahead_so_far = np.logical_and.accumulate(rear_hi >= path.front)
+        entry = lateral & ahead_so_far
         if not entry.any():
             return np.zeros_like(lateral)
         at = np.flatnonzero(entry)

@@ -25,7 +25,7 @@ def test_combined_planner_is_safe_where_smpc_alone_is_not(seed: int) -> None:
     assert not log.crashed and not log.offroad
 
 
-@pytest.mark.parametrize("seed", (26, 51, 73, 139, 252))
+@pytest.mark.parametrize("seed", (26, 51, 139, 252))  # 73: its TV no longer changes lane
 def test_regression_cut_in_from_the_next_lane(seed: int) -> None:
     """Seeds where a slower TV in the next lane started its lane change while the EV
     approached or was beside it: the thesis' terminal set (TVs ahead in the EV's lane only)
@@ -78,15 +78,19 @@ at the edge of the 100 m detection range while the EV drives 30 m/s (75 m of bra
 
 
 @pytest.mark.parametrize("seed", (0, 1))
-def test_the_monitor_sees_the_stale_failsafe_that_uncertified_steps_cannot(seed: int) -> None:
+def test_a_stopped_car_at_the_edge_of_the_range_is_planned_for_before_it_is_seen(seed: int) -> None:
+    """Without the phantom (what the thesis plans on) the failsafe is certified at every step
+    but the monitor flags it from the start; with it the EV slows for what it cannot see,
+    brakes in time, and nothing is flagged."""
+    blind = episode_metrics(run_episode("random_two_lane", "smpc_fmpc", seed, env_config=STOPPED_AT_THE_EDGE,
+                                        agent_config={"phantoms": False}))  # fmt: skip
+    assert blind["uncertified_steps"] == 0.0  # a failsafe was always certified ...
+    assert blind["monitor_violations"] > 0 and blind["first_violation_time"] == 0.0  # ... not against the unseen car
+    assert "front unseen lane=same" in blind["first_violation"]
     log = run_episode("random_two_lane", "smpc_fmpc", seed, env_config=STOPPED_AT_THE_EDGE)
     m = episode_metrics(log)
-    assert m["uncertified_steps"] == 0.0  # a failsafe was always certified ...
-    assert m["monitor_violations"] > 0 and m["first_violation_time"] == 0.0  # ... but not against the unseen car
-    assert "front unseen lane=same" in m["first_violation"]
-    if log.crashed:  # today's planner runs into it (the failsafe issue's to fix): at fault, and flagged first
-        assert m["collision_kind"] == "rear_end" and m["collision_at_fault"] == 1.0
-        assert m["first_violation_time"] < m["collision_time"]
+    assert not log.crashed and m["monitor_violations"] == 0 and m["uncertified_steps"] == 0
+    assert log.ego[-1][2] < 0.5  # it stands behind the car
 
 
 def test_a_faster_tv_cutting_in_alongside_is_a_side_contact_not_the_evs_fault() -> None:

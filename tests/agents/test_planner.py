@@ -45,9 +45,13 @@ def test_thesis_scenarios_overtake_and_return_without_collision(scenario: str) -
         applied = [t["applied"] for t in trace]
         outcomes[name] = (d, applied, trace)
     _, applied, trace = outcomes["smpc_fmpc"]
-    # the FMPC was infeasible at some step and a failsafe applied (re-planned from x_0)
-    assert {"failsafe", "failsafe_replan"} & set(applied)
     assert all(t["fmpc_feasible"] is not None for t in trace if t["smpc_feasible"])
+    assert "emergency" not in applied
+    # The thesis' SMPC (no speed governor) tracks the reference speed into a state the FMPC
+    # refuses at some step, and a failsafe is applied (re-planned from x_0): Fig. 3.16 at work.
+    trace, info = _run(scenario, "smpc_fmpc", config={"speed_governor": False})
+    assert not info["crashed"] and not info["offroad"]
+    assert {"failsafe", "failsafe_replan"} & {t["applied"] for t in trace}
 
 
 def test_lane_change_of_the_point_mass_takes_about_twice_the_bicycles() -> None:
@@ -79,7 +83,7 @@ def test_blocked_lanes_make_smpc_infeasible_and_the_failsafe_is_applied() -> Non
 def test_infeasible_fmpc_applies_the_stored_failsafe_input(monkeypatch, planner_under_way) -> None:
     env, agent, obs = planner_under_way
     assert agent.last_step_info["applied"] == "smpc"
-    stored = agent.failsafe.copy()
+    stored = agent.failsafe.remaining().copy()
     real_solve = agent.fmpc.solve
 
     def infeasible(*args, **kwargs) -> MPCSolution:
@@ -155,8 +159,12 @@ def test_faults_hit_only_their_target_and_the_invariant_is_counted() -> None:
     m = episode_metrics(log)
     assert not log.crashed and "smpc" not in log.applied and m["uncertified_steps"] == 0
     assert all(s["fmpc_feasible"] is None for s in log.steps[1:])  # no SMPC, so no FMPC after it
-    # Every FMPC solve fails, the initial one too: no failsafe is ever certified.
+    # Every FMPC solve fails, the initial one too: no failsafe is ever planned. The EV brakes
+    # in its lane by the terminal law, certified wherever the re-check verifies it on the
+    # observation, an emergency (uncertified) where not.
     log = run_episode("thesis_linear_lk", "smpc_fmpc", 0, agent_config={"solver": {"fail_rate": 1.0,
                       "fault_target": "fmpc", "fault_kind": "timeout"}})  # fmt: skip
-    assert episode_metrics(log)["uncertified_steps"] == len(log.steps)
+    assert set(log.applied) <= {"terminal_law", "emergency"} and "terminal_law" in log.applied
+    assert episode_metrics(log)["uncertified_steps"] == log.applied.count("emergency")
+    assert not log.crashed and log.ego[-1][2] < 0.1  # it stood still at the end
     assert all("injected solver timeout" in s["fmpc_reason"] for s in log.steps if s["fmpc_feasible"] is False)

@@ -12,64 +12,111 @@ from agents.lane_policy import ReferenceLanePolicy
 from agents.mpc import MPCSolution
 from agents.qp import MPCQP
 from agents.settings import LanePolicySettings, SolverSettings
-from gridmpc_env.observation import TV_FEATURES
+from agents.terminal_set import Obstacles
+from gridmpc_env.observation import TV_COLUMN, TV_FEATURES
 
-_TV = {name: i for i, name in enumerate(TV_FEATURES)}
 STOCK = "highway-v0:lanes_count=3"
 
 
 def _tv_rows(*tvs: tuple[float, float, float]) -> np.ndarray:
     """Observation rows for TVs given as (s, v_s, d)."""
     rows = np.zeros((len(tvs), len(TV_FEATURES)), dtype=np.float32)
+    c = TV_COLUMN
     for row, (s, v, d) in zip(rows, tvs, strict=True):
-        row[[_TV["presence"], _TV["s"], _TV["v_s"], _TV["d"], _TV["length"], _TV["width"], _TV["p_lk"]]] = (
+        row[[c["presence"], c["s"], c["v_s"], c["d"], c["length"], c["width"], c["p_lk"]]] = (
             1.0, s, v, d, 5.0, 2.0, 1.0,
         )  # fmt: skip
     return rows
 
 
-def _simulated_shrink(v_ev: float, v_tv: float, b_ev: float, b_tv: float, dt: float = 1e-4) -> float:
-    """The gap lost while the EV brakes at b_ev toward the TV's speed and the TV brakes at b_tv
-    to a stop: a forward-Euler simulation, independent of the closed form."""
-    gap = lost = 0.0
-    while v_ev > 0.0:
-        v_tv = max(v_tv - b_tv * dt, 0.0)
-        v_ev = max(v_ev - b_ev * dt, 0.0) if v_ev > v_tv else v_ev  # the terminal law brakes only when faster
-        gap += (v_tv - v_ev) * dt
-        lost = max(lost, -gap)
-        if v_tv == 0.0 and v_ev <= v_tv:
-            break
-    return lost
-
-
 @pytest.mark.parametrize("terminal_brake", [None, 4.0])  # b_EV = 8 > b_TV = 6.3, and 4 < 6.3
-def test_the_stopping_gap_equals_a_simulation_and_its_chord_bounds_it(terminal_brake) -> None:
+def test_the_stopping_gap_equals_a_simulation_and_the_rows_bound_it(terminal_brake) -> None:
     env = gym.make("gridmpc-stock-highway-v0", scenario=STOCK)
     agent = make_agent("smpc_fmpc", env, {"terminal_brake": terminal_brake})
-    b_tv = -float(env.unwrapped.tv_dynamics.u_min[0])
-    b_ev = agent.terminal_brake
+    sets = agent.terminal_sets
+    b_tv, b_ev = sets.b_tv, sets.terminal_brake
     steps = agent.settings.horizon_fmpc
     tvs = _tv_rows((100.0, 21.0, 6.0))
     v_tv = max(21.0 - b_tv * steps * agent.dt, 0.0)  # the TV's slowest speed at the horizon's end
     speeds = np.linspace(0.0, 30.0, 31)
-    shrink = np.array([agent._braking_margin(tvs, steps, v)[0] for v in speeds])
+    shrink = np.array([sets.braking_margin(tvs, steps, v)[0] for v in speeds])
     simulated = np.array([_simulated_shrink(v, v_tv, b_ev, b_tv) for v in speeds])
     np.testing.assert_allclose(shrink, simulated, atol=0.02)
     assert shrink[0] == 0.0
-    # the terminal row's line through 0 lies above D on [0, v_TV]: the row is a guarantee
-    terminal = agent._terminal(np.array([60.0, 21.0, 6.0, 0.0]), np.array([110.0, 21.0, 6.0, 0.0]), tvs,
-                               s_end=np.array([[150.0, 160.0]]))  # fmt: skip
-    inside = speeds <= terminal.max_speed
-    assert terminal.max_speed == 21.0 and terminal.speed_slope > 0
-    assert np.all(terminal.speed_slope * speeds[inside] >= shrink[inside] - 1e-9)
-    # ... and, where D is convex (b_EV > b_TV), it is D's chord: exact at v_TV
-    if b_ev > b_tv:
-        assert np.all(np.diff(shrink, 2) >= -1e-9)
-        assert terminal.speed_slope * 21.0 == pytest.approx(shrink[21], abs=1e-6)
+    # The rows imply the condition s_N + D(v_N) <= rear at every speed up to the cap (a
+    # guarantee), and give little away (within the chord's error of D).
+    rear = np.array([150.0])
+    rows = sets.stopping_rows(tvs, rear, steps, v_cap=30.0)
+    fine = np.linspace(0.0, 30.0, 3001)
+    largest_s = np.min(rows[:, 1][None, :] - rows[:, 0][None, :] * fine[:, None], axis=1)
+    exact = rear[0] - sets.braking_margin(tvs, steps, fine)[0]
+    assert np.all(largest_s <= exact + 1e-9)
+    assert np.max(exact - largest_s) < 1.5
 
 
-def test_the_qp_keeps_the_terminal_row() -> None:
-    """s_N + c v_N <= b, on a double integrator that would like to run at 30 m/s."""
+def _simulated_shrink(v_ev: float, v_tv: float, b_ev: float, b_tv: float, dt: float = 1e-4) -> float:
+    """The gap lost while the EV brakes at b_ev to a stop and the TV brakes at b_tv to a stop
+    (the terminal law against a TV braking at its bound): forward Euler, independent of the
+    closed form."""
+    gap = lost = 0.0
+    while v_ev > 0.0 or v_tv > 0.0:
+        v_tv = max(v_tv - b_tv * dt, 0.0)
+        v_ev = max(v_ev - b_ev * dt, 0.0)
+        gap += (v_tv - v_ev) * dt
+        lost = max(lost, -gap)
+    return lost
+
+
+def test_the_lateral_reach_agrees_with_the_monitors_reachable_set() -> None:
+    """The planner's closed-form lateral reach and the monitor's interval bounds share no
+    code; they must agree on where a TV centre can get to."""
+    from gridmpc_env.safety import reach
+
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
+    agent = make_agent("smpc_fmpc", env)
+    sets, tv = agent.terminal_sets, env.unwrapped.tv_dynamics
+    rows = _tv_rows((50.0, 20.0, 1.75), (60.0, 25.0, 5.25))
+    rows[:, TV_COLUMN["v_d"]] = [0.4, -0.9]
+    for t in (0.5, 2.0, 6.0):
+        planner = sets.lateral_reach(rows, t)
+        d, vd = rows[:, 3:4].astype(float), rows[:, 4:5].astype(float)
+        bounds = (float(tv.u_min[1]), float(tv.u_max[1]), float(tv.v_min[1]), float(tv.v_max[1]))
+        lo, hi, _, _ = reach.bounds(d, vd, np.array([[t]]), *bounds)
+        half = rows[:, TV_COLUMN["width"]] / 2
+        road = env.unwrapped.geometry.width
+        np.testing.assert_allclose(planner[:, 0], np.maximum(lo[:, 0], half), atol=1e-6)
+        np.testing.assert_allclose(planner[:, 1], np.minimum(hi[:, 0], road - half), atol=1e-6)
+
+
+def test_the_terminal_set_holds_the_ev_behind_a_phantom_and_a_car_that_may_cut_in_later() -> None:
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config={"traffic": None, "tvs": []})
+    env.reset(seed=0)
+    agent = make_agent("smpc_fmpc", env)
+    sets = agent.terminal_sets
+    x0 = np.array([100.0, 25.0, 1.75, 0.0])
+    # next lane, 40 m ahead, keeping its lane now: it may move over long after the horizon
+    tvs = np.concatenate([_tv_rows((140.0, 15.0, 5.25)), np.zeros((7, len(TV_FEATURES)), dtype=np.float32)])
+    s_end = np.full((8, 2), np.nan)
+    s_end[0] = (160.0, 190.0)
+    phantom_centre = 100.0 + env.unwrapped.config.observation.grid.range_front
+    # the observed TVs' worst-case ends, then one stopped phantom per lane (as obstacles() builds them)
+
+    rows = np.concatenate([tvs, _tv_rows(*[(phantom_centre, 0.0, c) for c in (1.75, 5.25)])])
+    rows[8:, TV_COLUMN["v_s"]] = 0.0
+    ends = np.concatenate([s_end, [[phantom_centre] * 2] * 2])
+    reach = np.concatenate([sets.lateral_reach(tvs, sets.stop_window(25.0)), rows[8:, [3, 3]]])
+    scene = Obstacles(rows, ends, reach, 8)
+    terminal = sets.terminal(x0, np.array([160.0, 20.0, 1.75, 0.0]), scene)
+    relevant = sets.relevant_ahead(100.0, 1.75, scene)
+    assert relevant[0] and relevant[8] and not relevant[9]  # the car next door and our lane's phantom
+    assert len(terminal.rows) and terminal.d_band[0] > 1.0 and terminal.d_band[1] < 2.5
+    # standing still just behind the nearest bound is inside; 20 m/s there is not
+    rear = 160.0 - (5.0 + 5.0) / 2 - agent.settings.terminal_gap
+    assert terminal.s_excess(rear - 0.1, 0.0) <= 0.0 < terminal.s_excess(rear - 0.1, 20.0)
+
+
+def test_the_qp_keeps_the_terminal_rows() -> None:
+    """s_N + c_j v_N <= b_j, on a double integrator that would like to run at 30 m/s."""
     n, dt = 6, 0.2
     a = np.array([[1, dt, 0, 0], [0, 1, 0, 0], [0, 0, 1, dt], [0, 0, 0, 1.0]])
     b = np.array([[0.5 * dt * dt, 0], [dt, 0], [0, 0.5 * dt * dt], [0, dt]])
@@ -84,34 +131,37 @@ def test_the_qp_keeps_the_terminal_row() -> None:
         np.tile([1e3, 1e3, 7.0, 0.0], (n, 1)),
     )  # fmt: skip
     free = qp.solve(*args)
-    slope, bound = 1.2, 40.0 + 1.2 * 15.0
-    assert free.x[-1, 0] + slope * free.x[-1, 1] > bound  # the row cuts the free solution off
-    held = qp.solve(*args, terminal_row=(slope, bound))
+    rows = np.array([[1.2, 40.0 + 1.2 * 15.0], [0.2, 40.0 + 0.2 * 25.0]])  # the first binds
+    assert free.x[-1, 0] + rows[0, 0] * free.x[-1, 1] > rows[0, 1]  # the row cuts the free solution off
+    held = qp.solve(*args, terminal_rows=rows)
     assert held.solved
-    assert held.x[-1, 0] + slope * held.x[-1, 1] == pytest.approx(bound, abs=1e-4)  # active, and kept
-    assert not qp.solve(*args, terminal_row=(slope, 10.0)).solved  # out of reach: infeasible, not raised
+    s_n, v_n = held.x[-1, 0], held.x[-1, 1]
+    assert np.max(s_n + rows[:, 0] * v_n - rows[:, 1]) == pytest.approx(0.0, abs=1e-4)  # active, and kept
+    assert not qp.solve(*args, terminal_rows=rows[:1] - [0.0, 48.0]).solved  # out of reach: infeasible
+    with pytest.raises(ValueError, match="terminal rows"):
+        qp.solve(*args, terminal_rows=np.zeros((9, 2)))
 
 
 def test_a_refused_smpc_input_replans_the_failsafe_from_x0(monkeypatch, planner_under_way) -> None:
     env, agent, obs = planner_under_way
-    real = agent._solve_fmpc
+    real = agent.failsafe.solve
     plans: list[MPCSolution] = []
 
-    def refuse_from_x1(x_start, regions, guess, tvs, s_end=None, s_now=None, margin=0.0):
-        solution = real(x_start, regions, guess, tvs, s_end, s_now, margin)
+    def refuse_from_x1(x_start, regions, guess, obstacles, s_now=None, margin=0.0):
+        solution = real(x_start, regions, guess, obstacles, s_now, margin)
         if s_now is not None:  # the FMPC from x_1 that would certify the SMPC's input
             return solution._replace(feasible=False, reason="test: refused")
         plans.append(solution)
         return solution
 
-    monkeypatch.setattr(agent, "_solve_fmpc", refuse_from_x1)
+    monkeypatch.setattr(agent.failsafe, "solve", refuse_from_x1)
     action, _ = agent.predict(obs)
     info = agent.last_step_info
     assert info["applied"] == "failsafe_replan" and info["invariant_holds"]
     replan = plans[-1]
     assert replan.feasible and np.allclose(replan.x[0], agent.model.state_from_obs(obs["ego"]))
     np.testing.assert_allclose(env.unwrapped.actions.to_physical(action), replan.u[0], atol=1e-5)
-    np.testing.assert_allclose(agent.failsafe, replan.u[1:])  # the rest is the next failsafe
+    np.testing.assert_allclose(agent.failsafe.remaining(), replan.u[1:])  # the rest is the next failsafe
 
 
 def test_the_traffic_lane_policy_leaves_a_slower_car_for_a_faster_neighbour_lane() -> None:
@@ -139,28 +189,31 @@ def test_the_traffic_lane_policy_leaves_a_slower_car_for_a_faster_neighbour_lane
 def test_the_stock_config_tunes_the_planner_and_callers_override_it() -> None:
     env = gym.make("gridmpc-stock-highway-v0", scenario=STOCK)
     tuned = make_agent("smpc_fmpc", env)
-    assert tuned.settings.lane_policy.headway == 1.5 and tuned.settings.smpc_rear_bound
+    assert tuned.settings.lane_policy.headway == 1.5 and tuned.settings.keep_lane_retry
     mine = make_agent("smpc_fmpc", env, {"lane_policy": {"headway": 0.0}})
-    assert mine.settings.lane_policy.headway == 0.0 and mine.settings.smpc_rear_bound
+    assert mine.settings.lane_policy.headway == 0.0 and mine.settings.keep_lane_retry
     ours = make_agent("smpc_fmpc", gym.make("gridmpc-highway-v0", scenario="random_two_lane"))
-    assert ours.settings.lane_policy.headway == 0.0 and not ours.settings.smpc_rear_bound  # the thesis' rules
+    assert ours.settings.lane_policy.headway == 0.0 and not ours.settings.keep_lane_retry  # the thesis' rules
     bad = gym.make("gridmpc-stock-highway-v0", scenario=STOCK, settings={"planner": {"lane_policy": {"headwey": 1}}})
     with pytest.raises(ValueError, match="headwey"):
         make_agent("smpc_fmpc", bad)
 
 
-def test_in_stock_traffic_the_smpc_rear_bound_makes_the_ev_follow_instead_of_pumping() -> None:
-    """Without the rear bound the SMPC closes in on the car ahead, the FMPC refuses it and
-    the failsafe brakes: full throttle and full braking in turn. With it the EV follows."""
+def test_in_stock_traffic_the_speed_governor_makes_the_ev_follow_instead_of_pumping() -> None:
+    """The thesis' SMPC closes in on the car ahead, the FMPC refuses it and the failsafe
+    brakes: full throttle and full braking in turn. With the governor (or the older rear
+    bound) the EV follows."""
     from agents.episode import run_episode
     from agents.metrics import episode_metrics
 
     figures = {}
-    for rear in (False, True):
-        log = run_episode(f"{STOCK}:duration=16", "smpc_fmpc", 0, agent_config={"smpc_rear_bound": rear})
-        figures[rear] = episode_metrics(log)
+    for name, cfg in {"thesis": {"speed_governor": False}, "rear_bound": {"speed_governor": False,
+                      "smpc_rear_bound": True}, "governor": {}}.items():  # fmt: skip
+        log = run_episode(f"{STOCK}:duration=16", "smpc_fmpc", 0, agent_config=cfg)
+        figures[name] = episode_metrics(log)
         assert not log.crashed and not log.offroad
     print({k: (round(m["rms_jerk"], 1), round(m["failsafe_rate"], 2)) for k, m in figures.items()})
-    assert figures[True]["rms_jerk"] < 0.5 * figures[False]["rms_jerk"]
-    assert figures[True]["failsafe_rate"] < figures[False]["failsafe_rate"]
-    assert figures[True]["uncertified_steps"] == 0
+    for smooth in ("rear_bound", "governor"):
+        assert figures[smooth]["rms_jerk"] < 0.5 * figures["thesis"]["rms_jerk"]
+        assert figures[smooth]["failsafe_rate"] < figures["thesis"]["failsafe_rate"]
+        assert figures[smooth]["uncertified_steps"] == 0

@@ -59,7 +59,7 @@ def test_hard_families_sweep_both_behaviours_over_both_models_and_roads(name: st
     family = load_family(name)
     assert expand_families([f"family:{name}"]) == [
         f"family:{name}:tv_behaviour=responsible", f"family:{name}:tv_behaviour=non_reactive"]  # fmt: skip
-    assert parse_family(f"family:{name}:tv_behaviour=non_reactive") == (name, "non_reactive")
+    assert parse_family(f"family:{name}:tv_behaviour=non_reactive") == (name, "non_reactive", None)
     draws = [ScenarioFamily.describe(family.sample(seed)) for seed in range(60)]
     assert {d["ego_model"] for d in draws} == {"point_mass", "bicycle"}
     assert min(d["curvature"] for d in draws) < 0 < max(d["curvature"] for d in draws)
@@ -80,6 +80,26 @@ def test_every_hard_draw_resets_to_a_valid_start(seed: int, name: str) -> None:
     assert env.observation_space.contains(obs)
     assert base.start_is_safe()  # type: ignore[attr-defined]  # an unsafe start was redrawn
     assert len(base.tvs) >= 1  # type: ignore[attr-defined]
+
+
+def test_a_tv_bound_preset_changes_the_tvs_bounds_and_nothing_else_of_a_draw() -> None:
+    from gridmpc_env.families import expand_families, parse_family
+
+    name = "family:braking:tv_bounds=realistic"
+    assert parse_family(f"{name}:tv_behaviour=responsible") == ("braking", "responsible", "realistic")
+    assert expand_families([name]) == [f"{name}:tv_behaviour=responsible", f"{name}:tv_behaviour=non_reactive"]
+    family = load_family(name)
+    plain, realistic = family.sample(7, "responsible"), family.sample(7, "responsible", "realistic")
+    assert realistic["tv_model"] == {"accel": [-8.0, 2.0], "lateral_accel": [-1.0, 1.0], "lateral_speed": [-1.5, 1.5]}
+    assert {k: v for k, v in realistic.items() if k != "tv_model"} == {
+        k: v for k, v in plain.items() if k != "tv_model"
+    }
+    env = gym.make("gridmpc-highway-v0", scenario=family.base, config=realistic)
+    env.reset(seed=7)
+    assert tuple(env.unwrapped.tv_dynamics.u_min) == (-8.0, -1.0)  # the planner's model and ...
+    assert tuple(env.unwrapped.actual_tv_dynamics.v_max[1:]) == (1.5,)  # ... the simulated TVs'
+    with pytest.raises(ConfigError, match="TV bound preset"):
+        parse_family("family:braking:tv_bounds=gentle")
 
 
 def test_family_options_are_checked() -> None:

@@ -1,0 +1,194 @@
+"""The failsafe of SMPC + FMPC (thesis 3.6): solve, store, re-check, re-plan, brake.
+
+A failsafe is an input sequence from the EV's state that avoids every TV's worst-case
+occupancy over the FMPC's horizon and ends in the terminal safe set
+(:mod:`agents.terminal_set`), after which the terminal law brakes in the lane to a
+standstill. The planner applies an SMPC input only with a fresh failsafe from x_1 behind
+it (Fig. 3.16); when it has none, :meth:`Failsafe.fallback` tries, in this order:
+
+1. ``failsafe_replan``: an FMPC from x_0 (``replan_failsafe``); its first input is applied.
+2. ``failsafe`` / ``terminal_law``: the stored sequence, once it is re-checked against the
+   new observation (a sequence certified on an older one may no longer be safe: a car
+   came into view, a TV moved). Past its end: the terminal law.
+3. ``emergency``: the terminal law now, braking in the lane at ``terminal_brake``; nothing
+   is certified on this step, and it is recorded as such (unless the EV already stands:
+   standing still is the safe state, :data:`STANDSTILL`).
+
+This module never builds grids itself: the planner hands it a :class:`Scene`, which does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from agents.ev_model import BicycleModel, PointMassModel
+from agents.mpc import GridMPC, MPCSolution, Terminal
+from agents.settings import PlannerSettings
+from agents.terminal_set import Obstacles, TerminalSets
+from gridmpc_env.grid.pipeline import PlannerGrids
+
+STANDSTILL = 0.1
+"""An EV this slow that brakes stands still within a step, and a standing EV is the safe
+state of fail-safe planning (nuPlan never blames a stopped ego) [m/s]: the terminal law
+holds it there without a re-check the grid's cells could refuse a car stopped close behind."""
+Trajectory = tuple[np.ndarray, np.ndarray]
+"""States (N + 1, 4) and inputs (N, 2)."""
+
+
+class Scene(NamedTuple):
+    """One planning step's view, as the failsafe needs it."""
+
+    grids: Callable[[Trajectory, int], PlannerGrids]
+    """Grids and regions around an FMPC guess starting ``offset`` steps from now (0 or 1)."""
+    obstacles: Callable[[PlannerGrids, int], Obstacles]
+    """The terminal set's obstacles for those grids and offset."""
+    s_now: float
+    """The EV's s at the observation [m]."""
+
+
+class Failsafe:
+    """The stored failsafe of one planner and the ways to renew or replace it."""
+
+    def __init__(
+        self, model: PointMassModel | BicycleModel, fmpc: GridMPC, sets: TerminalSets, settings: PlannerSettings,
+        lane_centre: Callable[[float], float], reference_speed: float, rng_source: Callable[[], np.random.Generator],
+    ) -> None:  # fmt: skip
+        self.model = model
+        self.fmpc = fmpc
+        self.sets = sets
+        self.settings = settings
+        self.lane_centre = lane_centre
+        self.reference_speed = reference_speed
+        self.rng = rng_source
+        self.dt = sets.dt
+        self.reset()
+
+    def reset(self) -> None:
+        self.inputs: np.ndarray | None = None
+        """Inputs still to apply if the SMPC cannot be certified, (k, 2)."""
+
+    # --- the store ---------------------------------------------------------------------------
+    def store(self, inputs: np.ndarray) -> None:
+        """Keep ``inputs`` as the failsafe; the first is the one to apply at the next fallback."""
+        self.inputs = np.array(inputs, dtype=float)
+
+    def remaining(self) -> np.ndarray:
+        return np.zeros((0, 2)) if self.inputs is None else self.inputs
+
+    def pop(self, x0) -> tuple[str, np.ndarray]:
+        """The next stored input (shifting the store), or the terminal law past its end."""
+        if self.inputs is not None and len(self.inputs) > 0:
+            u = self.inputs[0]
+            self.inputs = self.inputs[1:]
+            return "failsafe", u
+        return "terminal_law", self.terminal_law(x0)
+
+    # --- the fallback ------------------------------------------------------------------------
+    def fallback(self, x0, scene: Scene) -> tuple[str, np.ndarray, bool]:
+        """(applied, input, certified) when the SMPC's input has no failsafe behind it."""
+        if self.settings.replan_failsafe:
+            replan = self.replan(x0, scene)
+            if replan is not None:
+                self.store(replan.u[1:])  # u_0 is applied now
+                return "failsafe_replan", replan.u[0], True
+        if float(self.model.speed(x0)) <= STANDSTILL:
+            self.inputs = None
+            return "terminal_law", self.terminal_law(x0), True
+        if not self.recheck(x0, scene):
+            self.inputs = None
+            return "emergency", self.terminal_law(x0), False
+        applied, u = self.pop(x0)
+        return applied, u, True
+
+    def replan(self, x0, scene: Scene) -> MPCSolution | None:
+        """An FMPC from x_0: if feasible, its first input is as safe as the stored failsafe's
+        (its tail is a failsafe from x_1) and, planned on today's TVs, usually gentler; before
+        any failsafe exists it certifies the EV from here on. It is warm-started by the stored
+        failsafe (else the terminal law), then, if that fails, by a braking plan into the
+        terminal set: the regions follow the guess, and a state too close behind a car needs
+        a plan that drops back."""
+        guess = self.rollout(x0, 0)
+        for attempt in range(2):
+            grids = scene.grids(guess, 0)
+            obstacles = scene.obstacles(grids, 0)
+            # ``acceptance_margin`` inside the set first, as the FMPC that certifies the SMPC:
+            # a plan to its very edge (a creep up to a stopped car) leaves the next step none.
+            replan = self.solve(x0, grids.fmpc_regions, guess, obstacles, margin=self.settings.acceptance_margin)
+            if not replan.feasible and self.settings.acceptance_margin > 0:
+                replan = self.solve(x0, grids.fmpc_regions, guess, obstacles)
+            if replan.feasible:
+                return replan
+            if attempt == 0:
+                terminal = self.sets.terminal(x0, guess[0][-1], obstacles)
+                guess = self.braking_rollout(x0, self.settings.horizon_fmpc, terminal)
+        return None
+
+    def recheck(self, x0, scene: Scene) -> bool:
+        """Whether the stored failsafe, extended by the terminal law to the FMPC's horizon,
+        still avoids the worst-case occupancy of the TVs seen now and ends in today's
+        terminal set (phantoms included)."""
+        states, inputs = self.rollout(x0, 0)
+        grids = scene.grids((states, inputs), 0)
+        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))
+        return self.fmpc.verify(x0, inputs, grids.fmpc_regions, terminal) == ""
+
+    def solve(self, x_start, regions, guess: Trajectory, obstacles: Obstacles, s_now=None, margin=0.0) -> MPCSolution:
+        """The FMPC toward the terminal set of the lane its guess ends in, ``margin`` inside it."""
+        terminal = self.sets.terminal(x_start, guess[0][-1], obstacles, s_now, margin)
+        d_ref = float(np.mean(terminal.d_band)) if np.all(np.isfinite(terminal.d_band)) else None
+        if d_ref is None:
+            d_ref = self.lane_centre(float(x_start[2]))
+        v_ref = min(self.reference_speed, terminal.max_speed)
+        return self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng())
+
+    # --- rollouts (guesses and the terminal law) ---------------------------------------------
+    def rollout(self, x_start, skip: int) -> Trajectory:
+        """The stored failsafe's inputs after the first ``skip``, rolled out from x_start and
+        extended to the FMPC's horizon by the terminal law."""
+        n = self.settings.horizon_fmpc
+        u = self.remaining()[skip : skip + n]
+        x = self.model.rollout(x_start, u)
+        if len(u) < n:
+            tail_x, tail_u = self.terminal_law_rollout(x[-1], n - len(u))
+            x, u = np.concatenate([x, tail_x[1:]]), np.concatenate([u, tail_u])
+        return x, u
+
+    def terminal_law(self, x) -> np.ndarray:
+        """Keep the lane and brake to a standstill at ``terminal_brake`` (the safe state)."""
+        speed = float(self.model.speed(x))
+        accel = -min(self.sets.terminal_brake, speed / self.dt)
+        return np.array([accel, self.model.lateral_hold(x, self.lane_centre(float(x[2])))])
+
+    def terminal_law_rollout(self, x_start, n: int) -> Trajectory:
+        x = np.empty((n + 1, 4))
+        u = np.empty((n, 2))
+        x[0] = x_start
+        for k in range(n):
+            u[k] = np.clip(self.terminal_law(x[k]), self.model.u_min, self.model.u_max)
+            x[k + 1] = self.model.step(x[k], u[k])
+        return x, u
+
+    def braking_rollout(self, x_start, n: int, terminal: Terminal) -> Trajectory:
+        """Constant deceleration (at most the EV's) that ends 2 m inside the terminal set's rear
+        bound at no more than ``terminal.max_speed``, toward the set's lane: an FMPC guess."""
+        horizon = n * self.dt
+        s0, v0 = float(x_start[0]), float(self.model.speed(x_start))
+        accel = (min(terminal.max_speed, v0) - v0) / horizon
+        rear = terminal.rear_at(max(v0 + accel * horizon, 0.0))
+        if np.isfinite(rear):
+            accel = min(accel, 2.0 * (rear - 2.0 - s0 - v0 * horizon) / horizon**2)
+        accel = float(np.clip(accel, self.model.u_min[0], 0.0))
+        lane = float(np.mean(terminal.d_band)) if np.all(np.isfinite(terminal.d_band)) else None
+        x = np.empty((n + 1, 4))
+        u = np.empty((n, 2))
+        x[0] = x_start
+        d_lane = self.lane_centre(float(x_start[2])) if lane is None else lane
+        for k in range(n):
+            lateral = self.model.lateral_hold(x[k], d_lane)
+            a_k = accel if self.model.speed(x[k]) + accel * self.dt >= 0 else -float(self.model.speed(x[k])) / self.dt
+            u[k] = np.clip([a_k, lateral], self.model.u_min, self.model.u_max)
+            x[k + 1] = self.model.step(x[k], u[k])
+        return x, u

@@ -1,0 +1,320 @@
+"""The FMPC's terminal safe set (thesis 3.3) and the stopping-distance argument behind it.
+
+The thesis ends the failsafe in its lane no faster than the nearest TV ahead (v_N <= v_TV*)
+and keeps that speed. That set is out of reach within 2.4 s when the TV is far slower, and
+it says nothing about what the EV cannot see. Here the safe state is the standstill of
+fail-safe planning (Magdici and Althoff, ITSC 2016; Pek and Althoff, T-RO 2021): the
+failsafe ends where the terminal law, braking in the lane at up to b_EV, stops the EV
+behind
+
+- every TV ahead that is in the lane the EV ends in, or whose worst-case lateral motion
+  may bring it there before the EV has stopped (a cut-in after the horizon), braking at
+  its bound during the horizon and after it; and
+- a stopped obstacle just beyond the detection range in that lane (a *phantom*): the
+  EV's sensors cannot tell that the road there is free;
+
+or ahead of a TV it passes within the horizon. TVs beside or behind the EV (rear behind
+its front) are not held against it: a vehicle that overtakes must not cut in on the one it
+overtakes (StVO 5(4); the cut-in rule of RSS, Shalev-Shwartz et al. 2017).
+
+For TV i the condition is s_N + D_i(v_N) <= r_i (:meth:`TerminalSets.braking_margin` is
+D_i, r_i its worst-case rear less the gap). Their maximum g(v) = max_i D_i(v) - r_i is
+bounded from above by lines through its values at a few speeds (raised where g is not
+convex), one QP row s_N + c_j v_N <= b_j each: a linear inner approximation of the set.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from agents.ev_model import BicycleModel, PointMassModel
+from agents.mpc import Terminal
+from agents.settings import PlannerSettings
+from gridmpc_env.grid.pipeline import PlannerGrids
+from gridmpc_env.observation import TV_COLUMN, TV_FEATURES
+
+TERMINAL_ROWS = 8
+"""Speed intervals of the piecewise-linear bound on the stopping condition (QP rows)."""
+_SAMPLES = 16
+"""Speeds per interval at which a row is checked against g (raised where g lies above)."""
+
+
+class Obstacles(NamedTuple):
+    """What the terminal set holds the EV behind: the observed TVs, then one phantom per lane."""
+
+    rows: np.ndarray
+    """TV rows (``obs['tvs']`` layout, :data:`TV_COLUMN`), the phantoms last."""
+    s_end: np.ndarray
+    """Worst-case (s_min, s_max) of each row's centre at the set's step (NaN: absent) [m]."""
+    reach: np.ndarray
+    """Worst-case (d_min, d_max) of each row's centre until the EV may have stopped [m]."""
+    observed: int
+    """How many rows are observed TVs (the rest are phantoms)."""
+
+
+class TerminalSets:
+    """Builds the terminal set of one step for one env and planner configuration."""
+
+    def __init__(self, env, model: PointMassModel | BicycleModel, settings: PlannerSettings, terminal_brake: float):
+        self.env = env
+        self.geometry = env.geometry
+        self.model = model
+        self.settings = settings
+        self.dt = env.config.dt
+        self.terminal_brake = terminal_brake
+        """b_EV: the terminal law's deceleration [m/s^2]."""
+        self.ego_length, self.ego_width = env.config.ego.length, env.config.ego.width
+        kappa, width = float(self.geometry.kappa), float(self.geometry.width)
+        self.ev_scale = 1.0 / (1.0 - kappa * width) if isinstance(model, BicycleModel) and kappa > 0 else 1.0
+        """The most road-frame s the bicycle covers per metre it drives (1 / (1 - K d) on the
+        inside of a curve): its stopping distance in s, which the TVs' (road-frame) model and
+        the gaps are counted in. The point mass lives in the road frame already."""
+        self.speed_limit = float(env.config.ego.speed_bounds[1])
+        self.range_front = float(env.config.observation.grid.range_front)
+        tv = env.tv_dynamics
+        self.b_tv = -float(tv.u_min[0])
+        """The TVs' braking bound, noise included [m/s^2]."""
+        self.lateral = (float(tv.u_min[1]), float(tv.u_max[1]), float(tv.v_min[1]), float(tv.v_max[1]))
+        noise = np.array(env.config.tv_model.observation_noise_bound)
+        self.noise_d, self.noise_vd = float(noise[2]), float(noise[3])
+
+    # --- the obstacles -----------------------------------------------------------------------
+    def obstacles(self, tvs: np.ndarray, grids: PlannerGrids, offset: int, s_now: float, v_now: float) -> Obstacles:
+        """The observed TVs with their worst-case positions at the set's step (from ``grids``
+        for an FMPC starting ``offset`` steps from now), and a stopped phantom just beyond the
+        detection range in every lane (its rear where an unseen car's may be)."""
+        rows = [tvs]
+        ends = [s_end(grids, tvs, offset)]
+        if self.settings.phantoms and self.env.config.observation.beyond_range == "unknown":
+            length = self.settings.phantom_length
+            lanes = self.geometry.lanes
+            phantom = np.zeros((lanes, len(TV_FEATURES)), dtype=tvs.dtype)
+            # A car counts as seen by its measured centre: an unseen one's true centre may be
+            # this close (the measurement error), and its rear half its length closer.
+            centre = s_now + self.range_front - self.noise_s
+            phantom[:, TV_COLUMN["presence"]] = 1.0
+            phantom[:, TV_COLUMN["s"]] = centre
+            phantom[:, TV_COLUMN["d"]] = [self.geometry.lane_centre(k) for k in range(lanes)]
+            phantom[:, TV_COLUMN["length"]] = length
+            phantom[:, TV_COLUMN["width"]] = min(self.ego_width, self.geometry.lane_width)
+            phantom[:, TV_COLUMN["p_lk"]] = 1.0
+            rows.append(phantom)
+            ends.append(np.full((lanes, 2), centre))
+        all_rows = np.concatenate(rows)
+        reach = np.repeat(all_rows[:, TV_COLUMN["d"], None].astype(float), 2, axis=1)  # a phantom stays put
+        if self.env.config.tv_model.lane_changes == "any":
+            reach[: len(tvs)] = self.lateral_reach(tvs, self.stop_window(v_now))
+        else:
+            reach[: len(tvs)] = announced_reach(grids, tvs)
+        return Obstacles(all_rows, np.concatenate(ends), reach, len(tvs))
+
+    def stop_window(self, v_now: float) -> float:
+        """How long from now the EV may still move: the FMPC's horizon (plus the step it
+        starts after), then a stop from the fastest speed it can reach by then [s]."""
+        horizon = (self.settings.horizon_fmpc + 1) * self.dt
+        v_top = min(v_now + float(self.model.u_max[0]) * horizon, self.speed_limit)
+        return horizon + v_top / self.terminal_brake
+
+    def lateral_reach(self, rows: np.ndarray, t: float) -> np.ndarray:
+        """(d_min, d_max) every TV centre can reach within t [s] by its lateral acceleration
+        and speed bounds from its measured (d, v_d) (measurement error included), on the
+        road (NaN for absent rows): the bounded double integrator's extremes, closed form."""
+        a_lo, a_hi, v_lo, v_hi = self.lateral
+        present = rows[:, TV_COLUMN["presence"]] > 0
+        d = rows[:, TV_COLUMN["d"]].astype(float)
+        vd = rows[:, TV_COLUMN["v_d"]].astype(float)
+        half = rows[:, TV_COLUMN["width"]].astype(float) / 2
+        up = d + self.noise_d + _farthest(vd + self.noise_vd, a_hi, v_hi, t)
+        down = d - self.noise_d - _farthest(-(vd - self.noise_vd), -a_lo, -v_lo, t)
+        road = float(self.geometry.width)
+        reach = np.stack([np.maximum(down, half), np.minimum(up, road - half)], axis=1)
+        reach[~present] = np.nan
+        return reach
+
+    # --- the set -------------------------------------------------------------------------------
+    def terminal(
+        self, x_start, x_terminal, obstacles: Obstacles, s_now: float | None = None, margin: float = 0.0,
+        end_step: int | None = None,
+    ) -> Terminal:  # fmt: skip
+        """The terminal set of the lane ``x_terminal`` lies in, for an FMPC from ``x_start``.
+
+        Args:
+            s_now: the EV's s now (the TV rows are now's); default x_start's.
+            margin: how much further behind (or ahead of) the TVs the set ends [m].
+            end_step: the set's step counted from now (default the FMPC's last).
+        """
+        offset = 0 if s_now is None else 1  # an FMPC from x_1 ends a step later
+        s_now = float(x_start[0]) if s_now is None else s_now
+        lane = self.geometry.lane_index(float(x_terminal[2]))
+        centre = float(self.geometry.lane_centre(lane))
+        relevant = self.relevant_ahead(s_now, centre, obstacles)
+        rows, s_end = obstacles.rows, obstacles.s_end
+        gaps = (self.ego_length + rows[:, TV_COLUMN["length"]]) / 2 + self.settings.terminal_gap
+        steps = end_step if end_step is not None else self.settings.horizon_fmpc + offset
+        v_cap = self.speed_cap(x_start, steps - offset)
+        min_s = -np.inf
+        if relevant.any():
+            nominal = (s_end[:, 0] + s_end[:, 1]) / 2
+            reach_lo, reach_hi = self.reachable_s(x_start, self.settings.horizon_fmpc)
+            can_pass = reach_hi >= s_end[:, 1] + gaps
+            can_stay_behind = reach_lo <= s_end[:, 0] - gaps
+            # A branch the EV cannot reach is no choice; between two, the guess decides.
+            passing = relevant & can_pass & (~can_stay_behind | (x_terminal[0] > nominal))
+            passing[obstacles.observed :] = False  # a phantom stands beyond the reach of a pass
+            if passing.any():
+                min_s = float(np.max(s_end[passing, 1] + gaps[passing])) + margin
+            relevant &= ~passing
+        max_speed = v_cap
+        if self.settings.terminal_speed_cap:  # the thesis' v_N <= v_TV* (observed TVs only)
+            max_speed = min(max_speed, self.speed_of(relevant[: obstacles.observed], rows[: obstacles.observed]))
+        rear_rows = np.zeros((0, 2))
+        if relevant.any():
+            rear = s_end[relevant, 0] - gaps[relevant] - margin
+            rear_rows = self.stopping_rows(rows[relevant], rear, steps, v_cap)
+        d_band = (-np.inf, np.inf)  # the thesis' set leaves d_N free
+        if self.env.config.tv_model.lane_changes == "any":
+            # The EV ends near the lane's centre, so that its body stays inside the band the
+            # cut-in test above assumed (width / 2 + cut_in_margin about the centre), within
+            # one lane: after the horizon no TV beside it may be blamed on it.
+            slack = min(self.settings.cut_in_margin, max((self.geometry.lane_width - self.ego_width) / 2, 0.0))
+            d_band = (centre - slack, centre + slack)
+        if isinstance(self.model, BicycleModel):
+            steering, heading = self.model.steady_steering(float(x_terminal[0]), float(x_terminal[2]))
+            return Terminal(max_speed, rear_rows, min_s, steering, heading, d_band)
+        return Terminal(max_speed, rear_rows, min_s, 0.0, 0.0, d_band)
+
+    def stopping_rows(self, rows: np.ndarray, rear: np.ndarray, steps: int, v_cap: float) -> np.ndarray:
+        """Rows (c_j, b_j) of s_N + c_j v_N <= b_j that imply s_N + D_i(v_N) <= rear_i for
+        every TV i and every v_N in [0, v_cap]: on each of :data:`TERMINAL_ROWS` speed
+        intervals the chord of g = max_i D_i - rear_i, raised to the largest excess of g over
+        it at :data:`_SAMPLES` speeds (0 where g is convex, as it is for b_EV >= b_TV / 2)."""
+        knots = np.linspace(0.0, max(v_cap, 1e-3), TERMINAL_ROWS + 1)
+        fine = np.linspace(0.0, knots[-1], TERMINAL_ROWS * _SAMPLES + 1)
+        g = np.max(self.braking_margin(rows, steps, fine) - rear[:, None], axis=0)
+        g_knots = g[::_SAMPLES]
+        slope = np.diff(g_knots) / np.diff(knots)
+        intercept = g_knots[:-1] - slope * knots[:-1]
+        excess = np.zeros(TERMINAL_ROWS)
+        for j in range(TERMINAL_ROWS):
+            span = slice(j * _SAMPLES, (j + 1) * _SAMPLES + 1)
+            excess[j] = max(float(np.max(g[span] - (slope[j] * fine[span] + intercept[j]))), 0.0)
+        return np.stack([slope, -(intercept + excess)], axis=1)
+
+    def speed_cap(self, x_start, steps: int) -> float:
+        """The fastest the EV can be after ``steps`` from x_start (the rows hold up to it) [m/s]."""
+        v = float(self.model.speed(x_start)) + float(self.model.u_max[0]) * steps * self.dt
+        return float(min(v, float(self.model.x_max[1]), self.speed_limit)) + 0.5
+
+    def braking_margin(self, rows: np.ndarray, steps: int, v_end) -> np.ndarray:
+        """The gap D_i(v) the terminal law may lose behind each TV row i from an EV terminal
+        speed v, when the TV brakes as hard as its model allows, during the horizon and after
+        it [m]; ``v_end`` a scalar (shape (n,)) or an array of speeds (shape (n, n_v)).
+
+        The TV's worst-case position at the horizon's end (``s_end``) has it braking at its
+        bound b_TV through the horizon, so it is then as slow as w = v_TV - b_TV T. From
+        there the terminal law brakes at b_EV to a standstill: the classic safe-distance
+        argument, case by case in the code. D(0) = 0.
+        """
+        b_tv, b_ev = self.b_tv, self.terminal_brake / self.ev_scale  # the EV's braking in s-units
+        v_now = np.maximum(rows[:, TV_COLUMN["v_s"]].astype(float), 0.0)
+        w = np.maximum(v_now - b_tv * steps * self.dt, 0.0)  # the TV's slowest speed then
+        v = np.maximum(np.asarray(v_end, dtype=float), 0.0)
+        if v.ndim:
+            w = w[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            stops = v**2 / (2.0 * b_ev) - (w**2 / (2.0 * b_tv) if b_tv > 0 else 0.0 * w)
+            if b_ev > b_tv:
+                # Faster EV: the gap shrinks until the speeds meet, at t* = (v - w) / (b_EV - b_TV),
+                # or, if the TV stops before t*, until the EV stops. A slower EV is never caught.
+                closing = v - w
+                meets = closing * b_tv / (b_ev - b_tv) <= w
+                lost = np.where(meets, closing**2 / (2.0 * (b_ev - b_tv)), stops)
+                return np.where(closing > 0, np.maximum(lost, 0.0), 0.0)
+            # b_EV <= b_TV: the EV, braking from the start, loses at most the difference of the
+            # stopping distances when it is faster; when slower, the TV stops behind where the
+            # EV would, or the gap shrinks until the TV stops: again the difference, if positive.
+            return np.maximum(stops, 0.0)
+
+    def reachable_s(self, x, n: int) -> tuple[float, float]:
+        """Smallest and largest s the EV can reach in n steps (full braking / acceleration)."""
+        t = n * self.dt
+        v = float(self.model.speed(x))
+        v_max = float(self.model.x_max[1])
+        a_lo, a_hi = float(self.model.u_min[0]), float(self.model.u_max[0])
+        t_stop = min(t, v / -a_lo)
+        lo = x[0] + v * t_stop + 0.5 * a_lo * t_stop**2
+        t_top = min(t, max(v_max - v, 0.0) / a_hi)
+        hi = x[0] + v * t_top + 0.5 * a_hi * t_top**2 + v_max * (t - t_top) if v < v_max else x[0] + v * t
+        return float(lo), float(hi)
+
+    def relevant_ahead(self, s_now: float, centre: float, obstacles: Obstacles) -> np.ndarray:
+        """Rows the EV must end behind (or ahead of): ahead of the EV by centre and in the lane
+        at ``centre`` now, or ahead of its front (rear beyond it, measurement error included)
+        and able to reach an EV at that lane's centre before it has stopped (``reach``).
+
+        What the set assumes of the others (``tv_behaviour.responsible`` in the env is more):
+        TVs behind or beside the EV do not cut in ahead of it; a TV ahead may, at any time its
+        lateral bounds allow, and then brake at its bound.
+        """
+        rows, reach = obstacles.rows, obstacles.reach
+        present = rows[:, TV_COLUMN["presence"]] > 0
+        half_tv = rows[:, TV_COLUMN["width"]] / 2
+        s, d = rows[:, TV_COLUMN["s"]], rows[:, TV_COLUMN["d"]]
+        lane_width = self.geometry.lane_width
+        in_lane = present & (np.abs(d - centre) < lane_width / 2 + half_tv + self.noise_d) & (s > s_now)
+        body = self.ego_width / 2 + self.settings.cut_in_margin
+        with np.errstate(invalid="ignore"):
+            may_cut_in = (reach[:, 0] - half_tv < centre + body) & (reach[:, 1] + half_tv > centre - body)
+        rear = s - rows[:, TV_COLUMN["length"]] / 2 + self.noise_s + self.settings.beside_margin
+        ahead_of_front = rear > s_now + self.ego_length / 2  # when in doubt, ahead
+        return in_lane | (present & may_cut_in & ahead_of_front)
+
+    @property
+    def noise_s(self) -> float:
+        return float(self.env.config.tv_model.observation_noise_bound[0])
+
+    def safe_speed(self, x, obstacles: Obstacles) -> float:
+        """v_TV*: the speed of the slowest observed TV ahead that the set holds the EV behind."""
+        centre = float(self.geometry.lane_centre(self.geometry.lane_index(float(x[2]))))
+        relevant = self.relevant_ahead(float(x[0]), centre, obstacles)[: obstacles.observed]
+        return self.speed_of(relevant, obstacles.rows[: obstacles.observed])
+
+    def speed_of(self, relevant: np.ndarray, rows: np.ndarray) -> float:
+        if not relevant.any():
+            return self.speed_limit
+        return float(max(rows[relevant, TV_COLUMN["v_s"]].min(), 0.0))
+
+
+def _farthest(v0: np.ndarray, accel: float, v_max: float, t: float) -> np.ndarray:
+    """How far a double integrator from speed v0 gets in t accelerating at ``accel`` up to
+    ``v_max`` (both >= 0; v0 above v_max decelerates to it at once: a conservative cap)."""
+    v0 = np.minimum(v0, v_max)
+    if accel <= 0:
+        return np.maximum(v0, 0.0) * t if v_max > 0 else np.zeros_like(v0)
+    t_top = np.clip((v_max - v0) / accel, 0.0, t)
+    return v0 * t_top + 0.5 * accel * t_top**2 + v_max * (t - t_top)
+
+
+def announced_reach(grids: PlannerGrids, tvs: np.ndarray) -> np.ndarray:
+    """(d_min, d_max) of every TV centre over the horizon under its announced maneuvers (the
+    worst-case boxes of thesis eq. 3.14; what the thesis' terminal set may look at), NaN for
+    absent slots. A lane change that ends after the horizon is not in it: the thesis'
+    Assumption 5, which only TVs that follow their maneuvers (the presets') make true."""
+    reach = np.full((len(tvs), 2), np.nan)
+    present = np.flatnonzero(tvs[:, TV_COLUMN["presence"]] > 0)
+    if present.size:
+        reach[present, 0] = grids.boxes[:, :, 1, 0].min(axis=1)
+        reach[present, 1] = grids.boxes[:, :, 1, 1].max(axis=1)
+    return reach
+
+
+def s_end(grids: PlannerGrids, tvs: np.ndarray, offset: int) -> np.ndarray:
+    """Worst-case (s_min, s_max) of every TV slot at the FMPC's last step (NaN for absent)."""
+    out = np.full((len(tvs), 2), np.nan)
+    present = np.flatnonzero(tvs[:, TV_COLUMN["presence"]] > 0)
+    if present.size:
+        n_f = grids.worst.shape[0]
+        out[present] = grids.boxes[:, offset + n_f, 0, :]
+    return out
