@@ -40,6 +40,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     monitored = [v for v in violations if math.isfinite(v)]
     distances = sorted(d for d in (number(r, "min_distance") for r in ok) if math.isfinite(d))
     speeds = [number(r, "mean_speed") for r in ok]
+    emergency = [e for e in (number(r, "emergency_steps") for r in ok) if math.isfinite(e)]
     return {
         "episodes": len(rows),
         "errors": len(rows) - len(ok),
@@ -55,9 +56,18 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "mean_speed": sum(speeds) / len(speeds) if speeds else math.nan,
         "min_distance": distances[0] if distances else math.nan,
         "median_min_distance": distances[len(distances) // 2] if distances else math.nan,
+        "emergency_episodes": sum(e > 0 for e in emergency) if emergency else math.nan,
+        "emergency_steps": sum(emergency) if emergency else math.nan,
+        "failsafe_rate": _mean([number(r, "failsafe_rate") for r in ok]),
+        "rms_jerk": _mean([number(r, "rms_jerk") for r in ok]),
         "start_redraws": sum(number(r, "start_redraws") for r in ok),
         "placement_redraws": sum(number(r, "placement_redraws") for r in ok),
     }
+
+
+def _mean(values: Sequence[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return sum(finite) / len(finite) if finite else math.nan
 
 
 def kinds_cell(counts: dict[str, int]) -> str:

@@ -29,11 +29,15 @@ from agents.mpc import GridMPC, MPCSolution, Terminal
 from agents.settings import PlannerSettings
 from agents.terminal_set import Obstacles, TerminalSets
 from gridmpc_env.grid.pipeline import PlannerGrids
+from gridmpc_env.observation import TV_COLUMN
 
 STANDSTILL = 0.1
 """An EV this slow that brakes stands still within a step, and a standing EV is the safe
 state of fail-safe planning (nuPlan never blames a stopped ego) [m/s]: the terminal law
 holds it there without a re-check the grid's cells could refuse a car stopped close behind."""
+LANE_SLACK = 0.15
+"""The in-lane failsafe keeps the EV's body this far inside its lane's lines [m] (the
+bicycle's heading widens its footprint across the road by a few centimetres)."""
 Trajectory = tuple[np.ndarray, np.ndarray]
 """States (N + 1, 4) and inputs (N, 2)."""
 
@@ -41,12 +45,15 @@ Trajectory = tuple[np.ndarray, np.ndarray]
 class Scene(NamedTuple):
     """One planning step's view, as the failsafe needs it."""
 
-    grids: Callable[[Trajectory, int], PlannerGrids]
-    """Grids and regions around an FMPC guess starting ``offset`` steps from now (0 or 1)."""
+    grids: Callable[..., PlannerGrids]
+    """``grids(guess, offset, skip=None)``: grids and regions around an FMPC guess starting
+    ``offset`` steps from now (0 or 1), the TV rows ``skip`` left out of the worst case."""
     obstacles: Callable[[PlannerGrids, int], Obstacles]
     """The terminal set's obstacles for those grids and offset."""
     s_now: float
     """The EV's s at the observation [m]."""
+    tvs: np.ndarray
+    """The observation's TV rows."""
 
 
 class Failsafe:
@@ -124,16 +131,64 @@ class Failsafe:
             if attempt == 0:
                 terminal = self.sets.terminal(x0, guess[0][-1], obstacles)
                 guess = self.braking_rollout(x0, self.settings.horizon_fmpc, terminal)
-        return None
+        in_lane = self.solve_in_lane(x0, scene, 0)
+        return in_lane if in_lane is not None and in_lane.feasible else None
 
     def recheck(self, x0, scene: Scene) -> bool:
         """Whether the stored failsafe, extended by the terminal law to the FMPC's horizon,
         still avoids the worst-case occupancy of the TVs seen now and ends in today's
-        terminal set (phantoms included)."""
+        terminal set (phantoms included); or, if it keeps the EV's body in its lane, does so
+        leaving out the TVs beside and behind it (``responsible_followers``)."""
         states, inputs = self.rollout(x0, 0)
         grids = scene.grids((states, inputs), 0)
         terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))
+        if self.fmpc.verify(x0, inputs, grids.fmpc_regions, terminal) == "":
+            return True
+        band = self.lane_band(x0)
+        if not self.settings.responsible_followers or band is None:
+            return False
+        grids = scene.grids((states, inputs), 0, self.behind(scene, float(x0[0])))
+        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))._replace(lane=band)
         return self.fmpc.verify(x0, inputs, grids.fmpc_regions, terminal) == ""
+
+    def solve_in_lane(self, x_start, scene: Scene, offset: int, s_now=None, margin=0.0) -> MPCSolution | None:
+        """The in-lane failsafe (``responsible_followers``): an FMPC that keeps the EV's body
+        in its lane at every step, on regions that leave out the TVs beside and behind it,
+        warm-started by braking in the lane. None if it does not apply (the setting is off,
+        or the EV's body is not inside one lane now)."""
+        band = self.lane_band(x_start)
+        if not self.settings.responsible_followers or band is None:
+            return None
+        skip = self.behind(scene, scene.s_now)
+        guess = self.terminal_law_rollout(x_start, self.settings.horizon_fmpc)
+        for attempt in range(2):
+            grids = scene.grids(guess, offset, skip)
+            obstacles = scene.obstacles(grids, offset)
+            terminal = self.sets.terminal(x_start, guess[0][-1], obstacles, s_now, margin)
+            terminal = terminal._replace(lane=band, d_band=(max(terminal.d_band[0], band[0]),
+                                                            min(terminal.d_band[1], band[1])))  # fmt: skip
+            v_ref = min(self.reference_speed, terminal.max_speed)
+            solution = self.fmpc.solve(x_start, grids.fmpc_regions, float(np.mean(band)), v_ref, guess, terminal,
+                                       rng=self.rng())  # fmt: skip
+            if solution.feasible or attempt == 1:
+                return solution
+            guess = self.braking_rollout(x_start, self.settings.horizon_fmpc, terminal)
+        return None
+
+    def lane_band(self, x) -> tuple[float, float] | None:
+        """The range of d that keeps the EV's body inside the lane it is in, if it is inside now."""
+        geometry = self.sets.geometry
+        centre = float(geometry.lane_centre(geometry.lane_index(float(x[2]))))
+        slack = (geometry.lane_width - self.sets.ego_width) / 2 - LANE_SLACK
+        if slack <= 0 or abs(float(x[2]) - centre) > slack:
+            return None
+        return centre - slack, centre + slack
+
+    def behind(self, scene: Scene, s_now: float) -> np.ndarray:
+        """TV rows beside or behind the EV now (rear behind its front): while the EV holds its
+        lane, such a TV may only run into its side or rear, which is on that TV."""
+        present = scene.tvs[:, TV_COLUMN["presence"]] > 0
+        return present & ~self.sets.ahead_of_front(scene.tvs, s_now)
 
     def solve(self, x_start, regions, guess: Trajectory, obstacles: Obstacles, s_now=None, margin=0.0) -> MPCSolution:
         """The FMPC toward the terminal set of the lane its guess ends in, ``margin`` inside it."""

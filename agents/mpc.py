@@ -51,6 +51,9 @@ class Terminal(NamedTuple):
     """Heading error that follows the lane (0 on straight roads) [rad] (bicycle)."""
     d_band: tuple[float, float] = (-np.inf, np.inf)
     """Range of d_N: near the centre of the lane the set belongs to [m]."""
+    lane: tuple[float, float] | None = None
+    """Range of d at every step, or None: the in-lane failsafe keeps the EV's body in its
+    lane throughout (``agents.failsafe``) [m]."""
 
     def s_excess(self, s: float, v: float) -> float:
         """How far (s, v) lies beyond the stopping rows [m] (< 0: inside; -inf: no rows)."""
@@ -188,6 +191,9 @@ class GridMPC:
             x_hi[-1, 1] = min(x_hi[-1, 1], max(terminal.max_speed, model.x_min[1]))
             x_lo[-1, 2] = max(x_lo[-1, 2], terminal.d_band[0])
             x_hi[-1, 2] = min(x_hi[-1, 2], terminal.d_band[1])
+            if terminal.lane is not None:
+                x_lo[:, 2] = np.maximum(x_lo[:, 2], terminal.lane[0])
+                x_hi[:, 2] = np.minimum(x_hi[:, 2], terminal.lane[1])
             if pinned and isinstance(model, BicycleModel):
                 x_lo[-1, 3] = x_hi[-1, 3] = terminal.heading
                 u_lo[-1, 1] = u_hi[-1, 1] = terminal.steering

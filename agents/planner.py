@@ -41,7 +41,7 @@ from agents.terminal_set import Obstacles, TerminalSets
 from gridmpc_env.env import GridMPCHighwayEnv
 from gridmpc_env.grid.pipeline import GridPipeline, PlannerGrids
 from gridmpc_env.grid.region import Regions
-from gridmpc_env.observation import validate_observation
+from gridmpc_env.observation import TV_COLUMN, validate_observation
 
 Mode = Literal["smpc", "smpc_fmpc"]
 
@@ -105,6 +105,8 @@ class GridMPCAgent:
         self.certified = False
         """Whether this step's input has a verified failsafe behind it (Theorem 1)."""
         self.steps = 0
+        self.overtakers = np.zeros(self.env.config.observation.max_tvs, dtype=bool)
+        """TV slots seen beside or behind the EV this episode (``Obstacles.overtakers``)."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
 
@@ -141,6 +143,8 @@ class GridMPCAgent:
         d_ref = float(self.env.geometry.lane_centre(lane))
         n_s = self.settings.horizon_smpc
         smpc_guess = self._guess(self.previous_smpc, x0, n_s, d_ref, v_ref)
+        present = tvs[:, TV_COLUMN["presence"]] > 0
+        self.overtakers |= present & ~self.terminal_sets.ahead_of_front(tvs, float(x0[0]))
         scene = self._scene(x0, tvs, smpc_guess)
         info: dict[str, Any] = {"reference_lane": lane}
         if self.steps == 0 and self.mode == "smpc_fmpc":
@@ -213,6 +217,10 @@ class GridMPCAgent:
             retry = scene.grids(braking, 1)
             fmpc = self.failsafe.solve(x1, retry.fmpc_regions, braking, scene.obstacles(retry, 1), s_now, margin)
             grids = grids._replace(fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions)
+        if not fmpc.feasible:
+            in_lane = self.failsafe.solve_in_lane(x1, scene, 1, s_now, margin)
+            if in_lane is not None and in_lane.feasible:
+                fmpc = in_lane
         return fmpc, grids
 
     def _committed(self, u: np.ndarray) -> dict[str, Any]:
@@ -226,15 +234,14 @@ class GridMPCAgent:
         """This step's grids and obstacles, as the failsafe asks for them."""
         v_now = float(self.model.speed(x0))
 
-        def grids(fmpc_guess, offset: int) -> PlannerGrids:
-            return self.pipeline.compute(
-                tvs, _plan(self.model, smpc_guess[0][1:]), _plan(self.model, fmpc_guess[0][1:]), self.dt, offset
-            )
+        def grids(fmpc_guess, offset: int, skip: np.ndarray | None = None) -> PlannerGrids:
+            smpc_plan, fmpc_plan = _plan(self.model, smpc_guess[0][1:]), _plan(self.model, fmpc_guess[0][1:])
+            return self.pipeline.compute(tvs, smpc_plan, fmpc_plan, self.dt, offset, skip)
 
         def obstacles(step_grids: PlannerGrids, offset: int) -> Obstacles:
-            return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now)
+            return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers)
 
-        return Scene(grids, obstacles, float(x0[0]))
+        return Scene(grids, obstacles, float(x0[0]), tvs)
 
     def _solve_smpc(self, x0, grids: PlannerGrids, d_ref: float, v_ref: float, guess, scene: Scene) -> MPCSolution:
         """The SMPC on this step's regions, with its rear bound if ``smpc_rear_bound``: its last

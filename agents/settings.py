@@ -126,6 +126,12 @@ class PlannerSettings:
     FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and
     being braked by the failsafe. False is the thesis' SMPC, which closes in to the lane
     policy's 20 m and swerves; use it with ``lane_policy.headway``."""
+    responsible_followers: bool = True
+    """When no failsafe avoids every TV's worst case, try one that keeps the EV's body in its
+    lane and leaves out the TVs beside and behind it (rear behind its front): they must not
+    run into it (nuPlan never blames an ego hit from behind or from the side while it holds
+    its lane; RSS puts it on them). False is the thesis' FMPC, which avoids the worst case of
+    every TV, and with a fast car behind or a car beside finds none."""
     speed_governor: bool = True
     """Lower the SMPC's speed reference to the fastest cruise whose end the FMPC's terminal set
     accepts (the EV slows in time for a car that may cut in or brake, or for the end of

@@ -52,6 +52,9 @@ class Obstacles(NamedTuple):
     """Worst-case (d_min, d_max) of each row's centre until the EV may have stopped [m]."""
     observed: int
     """How many rows are observed TVs (the rest are phantoms)."""
+    overtakers: np.ndarray
+    """Rows that have been beside or behind the EV this episode: they may not cut in on it
+    (StVO 5(4)), so only their being in the lane counts."""
 
 
 class TerminalSets:
@@ -81,7 +84,8 @@ class TerminalSets:
         self.noise_d, self.noise_vd = float(noise[2]), float(noise[3])
 
     # --- the obstacles -----------------------------------------------------------------------
-    def obstacles(self, tvs: np.ndarray, grids: PlannerGrids, offset: int, s_now: float, v_now: float) -> Obstacles:
+    def obstacles(self, tvs: np.ndarray, grids: PlannerGrids, offset: int, s_now: float, v_now: float,
+                  overtakers: np.ndarray | None = None) -> Obstacles:  # fmt: skip
         """The observed TVs with their worst-case positions at the set's step (from ``grids``
         for an FMPC starting ``offset`` steps from now), and a stopped phantom just beyond the
         detection range in every lane (its rear where an unseen car's may be)."""
@@ -108,7 +112,10 @@ class TerminalSets:
             reach[: len(tvs)] = self.lateral_reach(tvs, self.stop_window(v_now))
         else:
             reach[: len(tvs)] = announced_reach(grids, tvs)
-        return Obstacles(all_rows, np.concatenate(ends), reach, len(tvs))
+        marked = np.zeros(len(all_rows), dtype=bool)
+        if overtakers is not None:
+            marked[: len(tvs)] = overtakers
+        return Obstacles(all_rows, np.concatenate(ends), reach, len(tvs), marked)
 
     def stop_window(self, v_now: float) -> float:
         """How long from now the EV may still move: the FMPC's horizon (plus the step it
@@ -267,9 +274,15 @@ class TerminalSets:
         body = self.ego_width / 2 + self.settings.cut_in_margin
         with np.errstate(invalid="ignore"):
             may_cut_in = (reach[:, 0] - half_tv < centre + body) & (reach[:, 1] + half_tv > centre - body)
-        rear = s - rows[:, TV_COLUMN["length"]] / 2 + self.noise_s + self.settings.beside_margin
-        ahead_of_front = rear > s_now + self.ego_length / 2  # when in doubt, ahead
-        return in_lane | (present & may_cut_in & ahead_of_front)
+        ahead = self.ahead_of_front(rows, s_now) & ~obstacles.overtakers
+        return in_lane | (present & may_cut_in & ahead)
+
+    def ahead_of_front(self, rows: np.ndarray, s_now: float) -> np.ndarray:
+        """Rows whose rear may be ahead of the EV's front now (measurement error and
+        ``beside_margin`` included: when in doubt, ahead). The others are beside or behind
+        the EV: they may not cut in ahead of it."""
+        rear = rows[:, TV_COLUMN["s"]] - rows[:, TV_COLUMN["length"]] / 2 + self.noise_s + self.settings.beside_margin
+        return rear > s_now + self.ego_length / 2
 
     @property
     def noise_s(self) -> float:

@@ -90,6 +90,7 @@ class GridPipeline:
         fmpc_plan: np.ndarray,
         dt: float,
         fmpc_offset: int = 1,
+        worst_case_skip: np.ndarray | None = None,
     ) -> PlannerGrids:
         """Grids and regions for one planner step.
 
@@ -99,6 +100,9 @@ class GridPipeline:
             fmpc_plan: EV centre [s, d, v_s] planned for FMPC steps 1..N_FMPC, (N_FMPC, 3);
                 the FMPC starts ``fmpc_offset`` steps after now (thesis Fig. 3.16).
             dt: sampling time [s].
+            worst_case_skip: mask over the ``tvs`` rows left out of the FMPC's worst-case
+                grid (their reachable boxes are still computed): the planner's in-lane
+                failsafe, which TVs behind it must not run into.
         """
         t0 = time.perf_counter()
         rows = tvs[tvs[:, TV_COLUMN["presence"]] > 0]
@@ -126,7 +130,11 @@ class GridPipeline:
         fmpc_strips = strips._replace(col0=strips.col0[n_s:])
         pog = probabilistic_grid(smpc_strips, _steps(prediction, 1, n_s), lengths, widths, self.settings.mode)
         bog = binary_grid(pog, self.settings.p_threshold)
-        worst = worst_case_grid(fmpc_strips, boxes[:, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc], lengths, widths)
+        held = np.ones(n_tv, dtype=bool)
+        if worst_case_skip is not None:
+            held = ~np.asarray(worst_case_skip, dtype=bool)[tvs[:, TV_COLUMN["presence"]] > 0]
+        window = boxes[held, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc]
+        worst = worst_case_grid(fmpc_strips, window, lengths[held], widths[held])
         t1 = time.perf_counter()
         regions = admissible_regions(
             np.concatenate([bog, worst]),

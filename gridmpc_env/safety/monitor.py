@@ -30,7 +30,10 @@ stopped EV is never at fault):
      band, a stopped car beyond the sensor range, and a TV ahead in another lane that may
      move in just in front of the EV all count. A TV that is beside or behind the EV (its rear behind
      the EV's front), or that the EV has surely passed, may not cut in ahead of it: it would
-     cut in on the vehicle it overtakes (StVO 5(4); RSS's cut-in rule).
+     cut in on the vehicle it overtakes (StVO 5(4); RSS's cut-in rule). The monitor
+     remembers such TVs over the episode (:attr:`SafetyMonitor.overtakers`): one that has
+     overtaken the EV may cut in only at a distance that does not make it brake, so it is
+     held against the EV once it is in the EV's band, not for a cut-in to come.
    - cut out: the space a TV could only reach by driving into the EV's rear, or into its
      side while the EV holds its lane (its body within one lane).
    - *side*: while the fallback's body spans two lanes (a lane change), any TV whose
@@ -121,6 +124,9 @@ class SafetyMonitor:
         kappa, width = float(self.geometry.kappa), float(self.geometry.width)
         scales = (1.0, 1.0 / (1.0 - kappa * width))  # s-units per metre: 1 / (1 - K d), on the road
         self.scale = (min(scales), max(scales))
+        self.overtakers: set[int] = set()
+        """TVs whose rear has been behind the EV's front at a check of this episode: they have
+        overtaken the EV or may, and may not cut in on it (StVO 5(4)) until they are in its lane."""
 
     # --- the check -------------------------------------------------------------------------
     def check(self, fallback: Fallback) -> Verdict:
@@ -132,6 +138,8 @@ class SafetyMonitor:
         states = np.array([tv.state for tv in tvs], dtype=float)
         sizes = np.array([[tv.LENGTH, tv.WIDTH] for tv in tvs], dtype=float)
         bad = self._violations(path, states, sizes)  # (n_tv, K + 1, front / side)
+        rear_now = states[:, 0] - sizes[:, 0] / 2 * self.scale[0]  # surely behind: its rear at the most ahead
+        self.overtakers.update(int(i) for i in np.flatnonzero(rear_now < path.front[0]))
         if not bad.any():
             return Verdict(True)
         first = int(np.argmax(bad.any(axis=(0, 2))))
@@ -213,11 +221,13 @@ class SafetyMonitor:
         bad = np.zeros((*lateral.shape, 2), dtype=bool)
         bad[..., 1] = touch & path.spans
         for i in np.flatnonzero((lateral & (rear_lo < path.front)).any(axis=1)):
-            bad[i, :, 0] = self._front(path, states[i], half_s_min[i, 0], lateral[i], rear_lo[i], rear_hi[i])
+            overtaker = i in self.overtakers  # held against the EV only while in its band from now on
+            bad[i, :, 0] = self._front(path, states[i], half_s_min[i, 0], lateral[i], rear_lo[i], rear_hi[i],
+                                       overtaker)  # fmt: skip
         return bad
 
     def _front(self, path: EVPath, state: np.ndarray, half_s: float, lateral: np.ndarray, rear_lo: np.ndarray,
-               rear_hi: np.ndarray) -> np.ndarray:  # fmt: skip
+               rear_hi: np.ndarray, overtaker: bool = False) -> np.ndarray:  # fmt: skip
         """Samples at which the EV's front may pass the rear of a TV that entered its band
         legally (rear ahead of the EV's front, at its least speed there), then braked."""
         a_lo, a_hi, v_min, v_max = self.long
@@ -226,6 +236,8 @@ class SafetyMonitor:
         # overtakes (StVO 5(4); the cut-in rule of RSS, Shalev-Shwartz et al. 2017).
         ahead_so_far = np.logical_and.accumulate(rear_hi >= path.front)
         entry = lateral & ahead_so_far
+        if overtaker:  # one that overtook the EV counts only if it is in its band already
+            entry[1:] = False
         if not entry.any():
             return np.zeros_like(lateral)
         at = np.flatnonzero(entry)

@@ -105,7 +105,7 @@ def test_the_terminal_set_holds_the_ev_behind_a_phantom_and_a_car_that_may_cut_i
     rows[8:, TV_COLUMN["v_s"]] = 0.0
     ends = np.concatenate([s_end, [[phantom_centre] * 2] * 2])
     reach = np.concatenate([sets.lateral_reach(tvs, sets.stop_window(25.0)), rows[8:, [3, 3]]])
-    scene = Obstacles(rows, ends, reach, 8)
+    scene = Obstacles(rows, ends, reach, 8, np.zeros(len(rows), dtype=bool))
     terminal = sets.terminal(x0, np.array([160.0, 20.0, 1.75, 0.0]), scene)
     relevant = sets.relevant_ahead(100.0, 1.75, scene)
     assert relevant[0] and relevant[8] and not relevant[9]  # the car next door and our lane's phantom
@@ -155,6 +155,12 @@ def test_a_refused_smpc_input_replans_the_failsafe_from_x0(monkeypatch, planner_
         return solution
 
     monkeypatch.setattr(agent.failsafe, "solve", refuse_from_x1)
+    real_in_lane = agent.failsafe.solve_in_lane
+
+    def no_in_lane_from_x1(x, scene, offset, *args):
+        return None if offset == 1 else real_in_lane(x, scene, offset, *args)
+
+    monkeypatch.setattr(agent.failsafe, "solve_in_lane", no_in_lane_from_x1)
     action, _ = agent.predict(obs)
     info = agent.last_step_info
     assert info["applied"] == "failsafe_replan" and info["invariant_holds"]

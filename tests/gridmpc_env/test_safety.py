@@ -127,6 +127,22 @@ def test_a_tv_ahead_that_may_cut_in_counts_unless_the_ev_keeps_room() -> None:
     assert _check(base).safe
 
 
+def test_a_tv_that_overtook_the_ev_may_not_cut_in_on_it() -> None:
+    """A faster TV beside the EV, its rear behind the EV's front, may overtake the braking EV
+    and move in just ahead of it; it would cut in on the vehicle it overtakes (StVO 5(4)),
+    so the monitor does not hold that against the EV. Once it has been beside, the monitor
+    remembers it over the episode: ahead of the EV later, only its being in the EV's lane
+    counts. A slower TV ahead in the next lane, seen ahead all along, still counts."""
+    realistic = {"accel": [-8.0, 2.0], "lateral_accel": [-1.0, 1.0], "lateral_speed": [-1.5, 1.5]}
+    _, base = _env(22.0, [{"s": 100.0 + 1.0, "d": 5.25, "speed": 22.0, "lateral_speed": -0.5}], tv_model=realistic)
+    monitor = SafetyMonitor(base)
+    assert monitor.check(Fallback(np.zeros((0, 2)), 6.0)).safe and monitor.overtakers == {0}
+    base.tvs[0].state[0] += 5.5  # now just ahead of the EV's front in the next lane; it brakes harder than the EV
+    assert monitor.check(Fallback(np.zeros((0, 2)), 6.0)).safe
+    fresh = SafetyMonitor(base).check(Fallback(np.zeros((0, 2)), 6.0))  # a monitor that never saw it beside
+    assert not fresh.safe and fresh.kind == "front"
+
+
 def test_the_monitor_holds_the_ev_to_its_own_lane_changes() -> None:
     """Steering into a TV alongside in the next lane is the EV's fault (side); holding the lane
     beside it is not."""
