@@ -40,6 +40,10 @@ from gridmpc_env.scenarios import read_yaml, resolve_config
 from gridmpc_env.stock import is_stock, stock_variant
 
 EXECUTORS = ("local", "ray")
+JOURNAL = "episodes.journal.jsonl"
+"""Finished episodes, one JSON line each, until the CSV holds them."""
+CSV_EVERY = 200
+"""Episodes between two rewrites of ``episodes.csv`` during a run."""
 BINARY_METRICS = ("collision", "collision_at_fault", "offroad")
 """Per-episode 0/1 outcomes: their interval is Wilson's score interval, not the t interval."""
 KEY = ("scenario", "agent", "episode")
@@ -162,6 +166,20 @@ def rows_to_csv(rows: Iterable[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
+def read_journal(path: Path) -> list[dict[str, Any]]:
+    """The rows of an episode journal (one JSON object per line); a last line cut short by a
+    crash is dropped, the episode runs again."""
+    if not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
 def read_rows(path: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         return []
@@ -236,9 +254,20 @@ def run(
     resume: bool = False, progress: bool = False, executor: str = "local", ray_address: str | None = None,
     plots: bool = True,
 ) -> list[dict[str, Any]]:  # fmt: skip
-    """Run (or resume) the benchmark and write its files; returns all rows."""
+    """Run (or resume) the benchmark and write its files; returns all rows.
+
+    Every finished episode is appended to ``episodes.journal.jsonl`` at once (nothing is
+    lost on a crash or an interrupt; ``--resume`` reads it back), and ``episodes.csv`` is
+    rewritten atomically every :data:`CSV_EVERY` episodes and at the end, when the journal
+    goes: rewriting the whole CSV per episode would cost O(n^2) on a long campaign."""
     csv_path = out / "episodes.csv"
+    journal = out / JOURNAL
     rows = read_rows(csv_path) if resume else []
+    if resume:
+        known = {(r["scenario"], r["agent"], int(r["episode"])) for r in rows}
+        rows += [r for r in read_journal(journal) if (r["scenario"], r["agent"], int(r["episode"])) not in known]
+    elif journal.exists():
+        journal.unlink()
     planned = plan_jobs(scenarios, agents, episodes, seed)
     done = {(r["scenario"], r["agent"], int(r["episode"])): int(r["seed"]) for r in rows}
     for job in planned:
@@ -250,14 +279,23 @@ def run(
             )
     jobs = [j for j in planned if (j.scenario, j.agent, j.episode) not in done]
     bar = _progress_bar(len(jobs)) if progress and jobs else None
-    for row in _execute(jobs, workers, executor, ray_address):
-        rows.append(row)
-        write_text_atomic(csv_path, rows_to_csv(rows))  # every finished episode is kept
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with journal.open("a") as log:
+            for n, row in enumerate(_execute(jobs, workers, executor, ray_address), start=1):
+                rows.append(row)
+                log.write(json.dumps(row, default=float) + "\n")  # every finished episode is kept at once
+                log.flush()
+                if n % CSV_EVERY == 0:
+                    write_text_atomic(csv_path, rows_to_csv(rows))
+                if bar is not None:
+                    bar.set_postfix_str(f"{row['scenario']} / {row['agent']}", refresh=False)
+                    bar.update()
+    finally:  # an interrupt too leaves every finished episode in the CSV
         if bar is not None:
-            bar.set_postfix_str(f"{row['scenario']} / {row['agent']}", refresh=False)
-            bar.update()
-    if bar is not None:
-        bar.close()
+            bar.close()
+        write_text_atomic(csv_path, rows_to_csv(rows))
+        journal.unlink(missing_ok=True)
     summary = summarize(rows)
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True))
     write_text_atomic(out / "summary.md", summary_markdown(summary))

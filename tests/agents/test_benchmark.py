@@ -160,6 +160,22 @@ def test_an_interrupted_run_keeps_its_episodes_and_resumes(tmp_path: Path, monke
     assert [r["episode"] for r in _rows(tmp_path)] == ["0", "1"]
 
 
+def test_a_killed_run_resumes_from_its_journal(tmp_path: Path, monkeypatch) -> None:
+    """A run killed before it rewrote its CSV left its finished episodes in the journal (and
+    maybe a line cut short): --resume keeps them and runs only the rest."""
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--out", str(tmp_path)]
+    assert benchmark.main(argv) == 0
+    first = [r for r in _rows(tmp_path) if r["episode"] == "0"]
+    (tmp_path / "episodes.csv").unlink()
+    journal = tmp_path / benchmark.JOURNAL
+    journal.write_text(json.dumps(first[0]) + "\n" + '{"scenario": "thesis_lin')  # killed mid-line
+    ran = []
+    real = benchmark.run_job
+    monkeypatch.setattr(benchmark, "run_job", lambda job: ran.append(job.episode) or real(job))
+    assert benchmark.main([*argv, "--resume"]) == 0
+    assert ran == [1] and [r["episode"] for r in _rows(tmp_path)] == ["0", "1"] and not journal.exists()
+
+
 def test_atomic_writes_leave_no_temporary_files_and_keep_the_old_file_on_error(tmp_path: Path) -> None:
     from agents.atomic import atomic_path, write_text_atomic
 
