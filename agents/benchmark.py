@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 import logging
 import math
@@ -349,9 +350,14 @@ def _execute_ray(jobs: Sequence[Job], workers: int, address: str | None) -> Iter
         ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, **kwargs)
     try:
         task = ray.remote(num_cpus=1)(run_job)
-        pending = [task.remote(job) for job in jobs]
+        # A bounded window of tasks in flight: ray.wait over every episode of a long campaign
+        # at once would cost O(n) per finished episode.
+        window = max(4 * int(ray.cluster_resources().get("CPU", workers)), 8)
+        queue = iter(jobs)
+        pending = [task.remote(job) for job in itertools.islice(queue, window)]
         while pending:
             finished, pending = ray.wait(pending, num_returns=1)
+            pending += [task.remote(job) for job in itertools.islice(queue, 1)]
             yield ray.get(finished[0])
     finally:
         if started_here:
