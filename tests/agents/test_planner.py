@@ -168,3 +168,44 @@ def test_faults_hit_only_their_target_and_the_invariant_is_counted() -> None:
     assert episode_metrics(log)["uncertified_steps"] == log.applied.count("emergency")
     assert not log.crashed and log.ego[-1][2] < 0.1  # it stood still at the end
     assert all("injected solver timeout" in s["fmpc_reason"] for s in log.steps if s["fmpc_feasible"] is False)
+
+
+def test_a_stale_failsafe_is_refused_and_the_ev_brakes_in_an_emergency(monkeypatch, planner_under_way) -> None:
+    """The stored failsafe was certified on the last observation and passes its re-check on
+    an unchanged one. A stopped car now stands in the EV's lane just ahead: the re-check
+    refuses the stored sequence, no FMPC is found (forced here), so the EV brakes in its
+    lane at once, uncertified and counted."""
+    env, agent, obs = planner_under_way
+    assert len(agent.failsafe.remaining()) > 0
+    blocked = {k: v.copy() for k, v in obs.items()}
+    row = blocked["tvs"][0]
+    row[1], row[2], row[3] = blocked["ego"][0] + 12.0, 0.0, blocked["ego"][1]  # 7 m bumper gap, stopped
+    x0 = agent.model.state_from_obs(obs["ego"])
+    guess = agent._guess(agent.previous_smpc, x0, agent.settings.horizon_smpc, 1.75, 30.0)
+    assert agent.failsafe.recheck(x0, agent._scene(x0, obs["tvs"], guess))
+    assert not agent.failsafe.recheck(x0, agent._scene(x0, blocked["tvs"], guess))
+    real_solve = agent.fmpc.solve
+    monkeypatch.setattr(agent.fmpc, "solve", lambda *a, **k: real_solve(*a, **k)._replace(feasible=False))
+    action, _ = agent.predict(blocked)
+    info = agent.last_step_info
+    assert info["applied"] == "emergency" and info["invariant_holds"] is False
+    u = env.unwrapped.actions.to_physical(action)
+    assert u[0] == pytest.approx(-agent.terminal_brake, abs=1e-6)  # brakes at once, at the terminal law's bound
+    assert len(agent.failsafe.remaining()) == 0 and len(info["fallback"]["inputs"]) == 1
+
+
+def test_with_a_fast_car_close_behind_the_in_lane_failsafe_keeps_the_ev_certified() -> None:
+    """A car 13 m behind at 34 m/s in the EV's lane (25 m/s) and one alongside in the next:
+    no failsafe avoids both worst cases, the thesis' FMPC finds none and the EV brakes in an
+    emergency. The in-lane failsafe leaves the cars beside and behind to avoid the EV (they
+    must not run into it) and stays certified."""
+    cfg = {"traffic": None, "duration": 1.0, "road": {"lanes": 2}, "tv_behaviour": {"responsible": False},
+           "ego": {"model": "point_mass", "s": 100.0, "d": 1.75, "speed": 25.0},
+           "tvs": [{"s": 82.0, "d": 1.75, "speed": 34.0, "maneuver": "lk"},
+                   {"s": 100.0, "d": 5.25, "speed": 25.0, "maneuver": "lk"}]}  # fmt: skip
+    applied = {}
+    for followers in (True, False):
+        trace, _ = _run("random_two_lane", "smpc_fmpc", config={"responsible_followers": followers}, **cfg)
+        applied[followers] = [t["applied"] for t in trace]
+        assert all(t["invariant_holds"] == (followers is True) for t in trace)
+    assert "emergency" not in applied[True] and set(applied[False]) == {"emergency"}
