@@ -110,6 +110,35 @@ class Failsafe:
         applied, u = self.pop(x0)
         return applied, u, True
 
+    def certify(self, x0, u0, grids: PlannerGrids, scene: Scene) -> tuple[MPCSolution, PlannerGrids]:
+        """The FMPC from x_1 = f(x_0, u0) that certifies the SMPC's first input u0, ending
+        ``acceptance_margin`` inside the terminal set (and the grids it was solved on)."""
+        x1 = self.model.step(x0, u0)
+        guess = self.rollout(x1, 1)
+        margin = self.settings.acceptance_margin
+        s_now = float(x0[0])
+        obstacles = scene.obstacles(grids, 1)
+        fmpc = self.solve(x1, grids.fmpc_regions, guess, obstacles, s_now, margin)
+        if fmpc.feasible:
+            return fmpc, grids
+        end = guess[0][-1]
+        terminal = self.sets.terminal(x1, end, obstacles, s_now, margin)
+        outside = max(terminal.s_excess(end[0], end[1]), terminal.min_s - end[0]) > self.settings.regions.rear_margin
+        off_centre = not terminal.d_band[0] <= end[2] <= terminal.d_band[1]
+        if outside or off_centre:
+            # The regions follow the guess, which ends too far outside the terminal set (a TV
+            # started to cut in, a lane change is under way): once more around a plan that
+            # brakes into it, toward its lane's centre.
+            braking = self.braking_rollout(x1, self.settings.horizon_fmpc, terminal)
+            retry = scene.grids(braking, 1)
+            fmpc = self.solve(x1, retry.fmpc_regions, braking, scene.obstacles(retry, 1), s_now, margin)
+            grids = grids._replace(fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions)
+        if not fmpc.feasible:
+            in_lane = self.solve_in_lane(x1, scene, 1, s_now, margin)
+            if in_lane is not None and in_lane.feasible:
+                fmpc = in_lane
+        return fmpc, grids
+
     def replan(self, x0, scene: Scene) -> MPCSolution | None:
         """An FMPC from x_0: if feasible, its first input is as safe as the stored failsafe's
         (its tail is a failsafe from x_1) and, planned on today's TVs, usually gentler; before

@@ -178,7 +178,7 @@ class GridMPCAgent:
                 applied, u = self.failsafe.pop(x0)
         else:
             if smpc.feasible:
-                fmpc, grids = self._certify(x0, smpc, grids, scene)
+                fmpc, grids = self.failsafe.certify(x0, smpc.u[0], grids, scene)
             if fmpc is not None and fmpc.feasible:
                 applied, u = "smpc", smpc.u[0]
                 self.failsafe.store(fmpc.u)  # its first input is the next step's, if that falls back
@@ -193,35 +193,6 @@ class GridMPCAgent:
         self.last_step_info = info
         self.steps += 1
         return u
-
-    def _certify(self, x0, smpc: MPCSolution, grids: PlannerGrids, scene: Scene) -> tuple[MPCSolution, PlannerGrids]:
-        """The FMPC from x_1 = f(x_0, u_SMPC(0)) that certifies the SMPC's input, ending
-        ``acceptance_margin`` inside the terminal set (and the grids it was solved on)."""
-        x1 = self.model.step(x0, smpc.u[0])
-        guess = self.failsafe.rollout(x1, 1)
-        margin = self.settings.acceptance_margin
-        s_now = float(x0[0])
-        obstacles = scene.obstacles(grids, 1)
-        fmpc = self.failsafe.solve(x1, grids.fmpc_regions, guess, obstacles, s_now, margin)
-        if fmpc.feasible:
-            return fmpc, grids
-        end = guess[0][-1]
-        terminal = self.terminal_sets.terminal(x1, end, obstacles, s_now, margin)
-        outside = max(terminal.s_excess(end[0], end[1]), terminal.min_s - end[0]) > self.settings.regions.rear_margin
-        off_centre = not terminal.d_band[0] <= end[2] <= terminal.d_band[1]
-        if outside or off_centre:
-            # The regions follow the guess, which ends too far outside the terminal set (a TV
-            # started to cut in, a lane change is under way): once more around a plan that
-            # brakes into it, toward its lane's centre.
-            braking = self.failsafe.braking_rollout(x1, self.settings.horizon_fmpc, terminal)
-            retry = scene.grids(braking, 1)
-            fmpc = self.failsafe.solve(x1, retry.fmpc_regions, braking, scene.obstacles(retry, 1), s_now, margin)
-            grids = grids._replace(fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions)
-        if not fmpc.feasible:
-            in_lane = self.failsafe.solve_in_lane(x1, scene, 1, s_now, margin)
-            if in_lane is not None and in_lane.feasible:
-                fmpc = in_lane
-        return fmpc, grids
 
     def _committed(self, u: np.ndarray) -> dict[str, Any]:
         """The fallback this step commits to, for the env's safety monitor: ``u`` now, the
@@ -261,25 +232,8 @@ class GridMPCAgent:
                 v_end = float(self.model.speed(guess[0][-1]))
                 rear = terminal.rows[None, int(np.argmax(terminal.rows[:, 0] * v_end - terminal.rows[:, 1]))]
             if self.settings.speed_governor and self.mode == "smpc_fmpc":  # SMPC alone stays the thesis
-                v_ref = min(v_ref, self._governed_speed(x0, terminal, n_s, v_ref))
+                v_ref = min(v_ref, self.terminal_sets.governed_speed(x0, terminal, n_s, v_ref))
         return self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, guess, rng=self.rng, rear_bound=rear)
-
-    def _governed_speed(self, x0, terminal, steps: int, v_ref: float) -> float:
-        """The fastest speed v (up to v_ref) from which braking at ``governor_brake`` through
-        the SMPC's horizon ends inside the terminal set's stopping rows:
-        the SMPC's speed reference. The SMPC then slows down in time for what the FMPC will
-        ask (a car that may cut in or brake, the end of what the EV can see), and the FMPC
-        finds a failsafe with braking to spare, instead of refusing it step after step. A
-        reference, not a constraint: the FMPC still decides."""
-        if not len(terminal.rows):
-            return v_ref
-        speeds = np.linspace(0.0, v_ref, 61)
-        brake, horizon = self.settings.governor_brake, steps * self.dt
-        t_stop = np.minimum(speeds / brake, horizon) if brake > 0 else np.full_like(speeds, horizon)
-        ends = float(x0[0]) + speeds * t_stop - brake * t_stop**2 / 2
-        v_end = speeds - brake * t_stop
-        inside = np.all(ends[:, None] + terminal.rows[:, 0] * v_end[:, None] <= terminal.rows[:, 1], axis=1)
-        return float(speeds[inside].max()) if inside.any() else 0.0
 
     def _guess(self, previous: MPCSolution | None, x0, n: int, d_ref: float, v_ref: float):
         """Shifted previous solution rolled out from x0, or a cruise toward the references."""

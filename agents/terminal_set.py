@@ -192,6 +192,23 @@ class TerminalSets:
             return Terminal(max_speed, rear_rows, min_s, steering, heading, d_band)
         return Terminal(max_speed, rear_rows, min_s, 0.0, 0.0, d_band)
 
+    def governed_speed(self, x0, terminal: Terminal, steps: int, v_ref: float) -> float:
+        """The fastest speed v (up to v_ref) from which braking at ``governor_brake`` through
+        ``steps`` ends inside the terminal set's stopping rows: the SMPC's speed reference
+        (``speed_governor``). The SMPC then slows down in time for what the FMPC will ask (a
+        car that may cut in or brake, the end of what the EV can see), and the FMPC finds a
+        failsafe with braking to spare, instead of refusing it step after step. A reference,
+        not a constraint: the FMPC still decides."""
+        if not len(terminal.rows):
+            return v_ref
+        speeds = np.linspace(0.0, v_ref, 61)
+        brake, horizon = self.settings.governor_brake, steps * self.dt
+        t_stop = np.minimum(speeds / brake, horizon) if brake > 0 else np.full_like(speeds, horizon)
+        ends = float(x0[0]) + speeds * t_stop - brake * t_stop**2 / 2
+        v_end = speeds - brake * t_stop
+        inside = np.all(ends[:, None] + terminal.rows[:, 0] * v_end[:, None] <= terminal.rows[:, 1], axis=1)
+        return float(speeds[inside].max()) if inside.any() else 0.0
+
     def stopping_rows(self, rows: np.ndarray, rear: np.ndarray, steps: int, v_cap: float) -> np.ndarray:
         """Rows (c_j, b_j) of s_N + c_j v_N <= b_j that imply s_N + D_i(v_N) <= rear_i for
         every TV i and every v_N in [0, v_cap]: on each of :data:`TERMINAL_ROWS` speed
