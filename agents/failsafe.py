@@ -133,7 +133,7 @@ class Failsafe:
             retry = scene.grids(braking, 1)
             fmpc = self.solve(x1, retry.fmpc_regions, braking, scene.obstacles(retry, 1), s_now, margin)
             grids = grids._replace(fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions)
-        if not fmpc.feasible:
+        if not fmpc.feasible and self.lane_band(x0) == self.lane_band(x1):  # in the lane from now on
             in_lane = self.solve_in_lane(x1, scene, 1, s_now, margin)
             if in_lane is not None and in_lane.feasible:
                 fmpc = in_lane

@@ -232,7 +232,8 @@ class GridMPCAgent:
                 v_end = float(self.model.speed(guess[0][-1]))
                 rear = terminal.rows[None, int(np.argmax(terminal.rows[:, 0] * v_end - terminal.rows[:, 1]))]
             if self.settings.speed_governor and self.mode == "smpc_fmpc":  # SMPC alone stays the thesis
-                v_ref = min(v_ref, self.terminal_sets.governed_speed(x0, terminal, n_s, v_ref))
+                margin = self.settings.acceptance_margin
+                v_ref = min(v_ref, self.terminal_sets.governor(x0, end, obstacles, n_s, v_ref, margin))
         return self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, guess, rng=self.rng, rear_bound=rear)
 
     def _guess(self, previous: MPCSolution | None, x0, n: int, d_ref: float, v_ref: float):

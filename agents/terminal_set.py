@@ -192,6 +192,29 @@ class TerminalSets:
             return Terminal(max_speed, rear_rows, min_s, steering, heading, d_band)
         return Terminal(max_speed, rear_rows, min_s, 0.0, 0.0, d_band)
 
+    def governor(self, x0, x_terminal, obstacles: Obstacles, steps: int, v_ref: float, margin: float) -> float:
+        """The SMPC's speed reference (``speed_governor``): the least of
+        - the fastest speed from which braking at ``governor_brake`` through ``steps`` ends
+          inside the terminal set of the TVs (:meth:`governed_speed`), and
+        - the sight-distance speed of the lane ``x_terminal`` is in: one step at it, then
+          the terminal law, stops the EV behind the phantom there. The phantom moves on with
+          the EV, so this speed can be held for ever without braking (StVO 3(1): stop within
+          the distance one can see); a margin for comfort would only slow an empty road."""
+        observed = obstacles.rows.copy()
+        observed[obstacles.observed :, TV_COLUMN["presence"]] = 0.0  # the TVs alone
+        tvs_only = obstacles._replace(rows=observed)
+        terminal = self.terminal(x0, x_terminal, tvs_only, None, margin, end_step=steps)
+        v = self.governed_speed(x0, terminal, steps, v_ref)
+        phantoms = np.flatnonzero(obstacles.rows[obstacles.observed :, TV_COLUMN["presence"]] > 0)
+        if phantoms.size:
+            row = obstacles.rows[obstacles.observed + phantoms[0]]  # they all stand at the same s
+            rear = float(row[TV_COLUMN["s"]]) - float(row[TV_COLUMN["length"]]) / 2
+            room = rear - self.ego_length / 2 - self.settings.terminal_gap - margin - float(x0[0])
+            b = self.terminal_brake / self.ev_scale
+            sight = b * (-self.dt + np.sqrt(self.dt**2 + 2.0 * max(room, 0.0) / b))
+            v = min(v, float(sight))
+        return v
+
     def governed_speed(self, x0, terminal: Terminal, steps: int, v_ref: float) -> float:
         """The fastest speed v (up to v_ref) from which braking at ``governor_brake`` through
         ``steps`` ends inside the terminal set's stopping rows: the SMPC's speed reference

@@ -16,6 +16,7 @@ from gridmpc_env.grid.region import Regions, admissible_regions, region_strips
 from gridmpc_env.grid.settings import GridSettings, RegionSettings
 from gridmpc_env.grid.worst_case import boxes_from_extremes, extreme_starts, worst_case_grid
 from gridmpc_env.observation import TV_COLUMN
+from gridmpc_env.vehicles import SLOW_SPEED
 
 if TYPE_CHECKING:
     from gridmpc_env.tv_model import TVDynamics
@@ -134,7 +135,8 @@ class GridPipeline:
         if worst_case_skip is not None:
             held = ~np.asarray(worst_case_skip, dtype=bool)[tvs[:, TV_COLUMN["presence"]] > 0]
         window = boxes[held, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc]
-        worst = worst_case_grid(fmpc_strips, window, lengths[held], widths[held])
+        turned_l, turned_w = self._turned(states, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
+        worst = worst_case_grid(fmpc_strips, window, turned_l[held], turned_w[held])
         t1 = time.perf_counter()
         regions = admissible_regions(
             np.concatenate([bog, worst]),
@@ -153,6 +155,18 @@ class GridPipeline:
             prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions, boxes, rows,
             (t1 - t0) * 1e3, (t2 - t1) * 1e3,
         )  # fmt: skip
+
+    def _turned(self, states: np.ndarray, lengths: np.ndarray, widths: np.ndarray, horizon: float):
+        """Length and width along and across the road of each TV's body turned by the largest
+        heading its lateral speed bound allows over the horizon: atan(v_d,max / v_s), v_s its
+        slowest (braking at its bound, at least SLOW_SPEED, as the env turns the body). A TV
+        moving across the road sweeps more than its upright rectangle (eq. 3.17's extension by
+        half the TV's size, made good for the turn)."""
+        v_slow = np.maximum(states[:, 1] + float(self.dynamics.u_min[0]) * horizon, SLOW_SPEED)
+        v_d = max(abs(float(self.dynamics.v_min[1])), abs(float(self.dynamics.v_max[1])))
+        theta = np.arctan(v_d / v_slow)
+        c, s = np.cos(theta), np.sin(theta)
+        return lengths * c + widths * s, lengths * s + widths * c
 
     def _covariance(self, horizon: int) -> np.ndarray:
         """eq. 3.8 depends only on the model and Sigma_0: computed once per horizon length."""

@@ -25,12 +25,14 @@ def test_combined_planner_is_safe_where_smpc_alone_is_not(seed: int) -> None:
     assert not log.crashed and not log.offroad
 
 
-@pytest.mark.parametrize("seed", (26, 51, 139, 252))  # 73: its TV no longer changes lane
+@pytest.mark.parametrize("seed", (26, 139, 307, 322))  # 51, 73, 252: their TVs no longer change lane
 def test_regression_cut_in_from_the_next_lane(seed: int) -> None:
     """Seeds where a slower TV in the next lane started its lane change while the EV
     approached or was beside it: the thesis' terminal set (TVs ahead in the EV's lane only)
-    let these collide; the cut-in-aware terminal set (TVs ahead or beside that may reach
-    the EV's lane) and the braking retry of the FMPC fixed them."""
+    let 26 and 139 collide; the cut-in-aware terminal set (TVs ahead or beside that may
+    reach the EV's lane) and the braking retry of the FMPC fixed them. Since the failsafe
+    work the EV drives differently and the TVs of the other old seeds (51, 73, 252) no
+    longer change lanes; 307 and 322 are seeds where one does now."""
     log = run_episode("random_two_lane", "smpc_fmpc", seed)
     assert episode_metrics(log)["tv_lane_changes"] >= 1, "premise: a TV changes lane"
     assert not log.crashed and not log.offroad
