@@ -14,6 +14,11 @@ it (Fig. 3.16); when it has none, :meth:`Failsafe.fallback` tries, in this order
    is certified on this step, and it is recorded as such (unless the EV already stands:
    standing still is the safe state, :data:`STANDSTILL`).
 
+Where no failsafe avoids every TV's worst case, the certificate and the re-plan try an
+*in-lane* failsafe (``responsible_followers``): it keeps the EV's body in its lane at every
+step and leaves out the TVs beside and behind it, which must not run into an EV that
+holds its lane (nuPlan's at-fault rules, StVO 5(4), RSS; the safety monitor judges so too).
+
 This module never builds grids itself: the planner hands it a :class:`Scene`, which does.
 """
 
