@@ -346,7 +346,8 @@ def _execute_ray(jobs: Sequence[Job], workers: int, address: str | None) -> Iter
 
     started_here = not ray.is_initialized()
     if started_here:
-        kwargs: dict[str, Any] = {"address": address} if address else {"num_cpus": workers}
+        # No address: a Ray of our own ("local"), even if a cluster runs on this machine.
+        kwargs: dict[str, Any] = {"address": address} if address else {"address": "local", "num_cpus": workers}
         ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR, **kwargs)
     try:
         task = ray.remote(num_cpus=1)(run_job)
