@@ -18,6 +18,31 @@ from typing import Any
 from gridmpc_env.safety import KINDS
 
 SHORT = {"rear_end": "rear-end", "cut_in": "cut-in", "side": "side", "from_behind": "from behind"}
+AGENT_NAMES = {"smpc": "SMPC", "smpc_fmpc": "SMPC + FMPC", "idm": "IDM / MOBIL"}
+
+
+def ordered(present: Sequence[str], order: Sequence[str]) -> list[str]:
+    """``present`` in ``order`` first, the rest as they come."""
+    return [*(s for s in order if s in present), *(s for s in present if s not in order)]
+
+
+def table(rows: Sequence[dict[str, Any]], order: Sequence[str] = (), agents: Sequence[str] = ()
+          ) -> dict[str, dict[str, dict[str, Any]]]:  # fmt: skip
+    """``{scenario: {agent: tally}}`` over the rows, scenarios and agents in the suite's order."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for scenario in ordered(list(dict.fromkeys(r["scenario"] for r in rows)), order):
+        out[scenario] = {}
+        for agent in ordered(list(dict.fromkeys(r["agent"] for r in rows if r["scenario"] == scenario)), agents):
+            mine = [r for r in rows if r["scenario"] == scenario and r["agent"] == agent]
+            out[scenario][agent] = tally(mine)
+    return out
+
+
+def cell(value: Any, digits: int = 2) -> str:
+    """A table cell: '-' for NaN, whole numbers without decimals."""
+    if isinstance(value, float):
+        return "-" if not math.isfinite(value) else (f"{value:.{digits}f}" if value % 1 else f"{value:.0f}")
+    return str(value)
 
 
 def number(row: dict[str, Any], key: str) -> float:

@@ -15,20 +15,19 @@ Usage: ``python scripts/failsafe_campaign.py [--episodes 1000] [--workers 2] [--
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents import benchmark, campaign_report
+from agents import benchmark, campaign_cli, campaign_report
 from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
+from agents.campaign_report import cell
 from gridmpc_env.families import expand_families, parse_family
 
-AGENT_NAMES = {"smpc": "SMPC", "smpc_fmpc": "SMPC + FMPC", "idm": "IDM / MOBIL"}
+AGENT_NAMES = campaign_report.AGENT_NAMES
 COLUMNS = ("episodes", "errors", "at fault (95 % upper)", "not at fault (kind)", "flagged (95 % upper)",
            "emergency steps", "mean speed [m/s]", "failsafe rate", "RMS jerk [m/s^3]", "min distance [m]")  # fmt: skip
 
@@ -39,29 +38,11 @@ def group_key(scenario: str) -> tuple[str, str, str]:
     return name.name, name.behaviour or "-", name.bounds or "scenario's"
 
 
-def table(rows: Sequence[dict[str, Any]], order: Sequence[str], agents: Sequence[str]) -> dict[str, Any]:
-    """``{scenario: {agent: tally}}`` in the suite's order."""
-    out: dict[str, Any] = {}
-    present = list(dict.fromkeys(r["scenario"] for r in rows))
-    for scenario in [*(s for s in order if s in present), *(s for s in present if s not in order)]:
-        mine = [r for r in rows if r["scenario"] == scenario]
-        names = list(dict.fromkeys(r["agent"] for r in mine))
-        ordered = [*(a for a in agents if a in names), *(a for a in names if a not in agents)]
-        out[scenario] = {a: campaign_report.tally([r for r in mine if r["agent"] == a]) for a in ordered}
-    return out
-
-
 def upper(count: float, n: int) -> float:
     """The 95 % Wilson upper bound of a rate of ``count`` in ``n``."""
     if n == 0 or not math.isfinite(count):
         return math.nan
     return benchmark.wilson_interval(count / n, n)[1]
-
-
-def _num(value: Any, digits: int = 2) -> str:
-    if isinstance(value, float):
-        return "-" if not math.isfinite(value) else (f"{value:.{digits}f}" if value % 1 else f"{value:.0f}")
-    return str(value)
 
 
 def _pct(value: float) -> str:
@@ -71,11 +52,11 @@ def _pct(value: float) -> str:
 def row_cells(t: dict[str, Any]) -> list[str]:
     measured = t["episodes"] - t["errors"]
     return [
-        _num(t["episodes"]), _num(t["errors"]), f"{t['at_fault']} ({_pct(upper(t['at_fault'], measured))})",
+        cell(t["episodes"]), cell(t["errors"]), f"{t['at_fault']} ({_pct(upper(t['at_fault'], measured))})",
         campaign_report.kinds_cell(t["not_at_fault_kinds"]),
-        f"{_num(t['violation_episodes'])} ({_pct(upper(t['violation_episodes'], measured))})",
-        _num(t["emergency_steps"]), _num(t["mean_speed"], 1), _num(t["failsafe_rate"], 3), _num(t["rms_jerk"], 2),
-        _num(t["min_distance"]),
+        f"{cell(t['violation_episodes'])} ({_pct(upper(t['violation_episodes'], measured))})",
+        cell(t["emergency_steps"]), cell(t["mean_speed"], 1), cell(t["failsafe_rate"], 3), cell(t["rms_jerk"], 2),
+        cell(t["min_distance"]),
     ]  # fmt: skip
 
 
@@ -87,12 +68,12 @@ def summary(figures: dict[str, Any]) -> str:
     for scenario, by_agent in figures.items():
         family, behaviour, bounds = group_key(scenario)
         ours = by_agent.get("smpc_fmpc")
-        cell = "-" if ours is None else (f"{ours['at_fault']} / {_num(ours['violation_episodes'])} / "
-                                         f"{_num(ours['emergency_steps'])}")  # fmt: skip
-        speed = "-" if ours is None else _num(ours["mean_speed"], 1)
-        rate = "-" if ours is None else _num(ours["failsafe_rate"], 3)
+        counts = "-" if ours is None else (f"{ours['at_fault']} / {cell(ours['violation_episodes'])} / "
+                                         f"{cell(ours['emergency_steps'])}")  # fmt: skip
+        speed = "-" if ours is None else cell(ours["mean_speed"], 1)
+        rate = "-" if ours is None else cell(ours["failsafe_rate"], 3)
         others = [str(by_agent[a]["at_fault"]) if a in by_agent else "-" for a in ("smpc", "idm")]
-        lines.append(f"| {family} | {behaviour} | {bounds} | {cell} | {speed} | {rate} | {' | '.join(others)} |")
+        lines.append(f"| {family} | {behaviour} | {bounds} | {counts} | {speed} | {rate} | {' | '.join(others)} |")
     return "\n".join(lines)
 
 
@@ -204,7 +185,7 @@ def plot(figures: dict[str, Any], path: Path) -> None:
 def write_report(out: Path, wall: dict[str, Any], suite: str = "failsafe") -> str:
     rows = benchmark.read_rows(out / "episodes.csv")
     spec = benchmark.load_suite(suite)
-    figures = table(rows, expand_families(list(spec.scenarios)), spec.agents)
+    figures = campaign_report.table(rows, expand_families(list(spec.scenarios)), spec.agents)
     seeds = sorted({int(r["seed"]) for r in rows}) if rows else []
     seed_text = f"{seeds[0]}-{seeds[-1]}" if seeds else "none"
     text = markdown(rows, figures, wall, seed_text)
@@ -217,43 +198,7 @@ def write_report(out: Path, wall: dict[str, Any], suite: str = "failsafe") -> st
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--suite", default="failsafe", help="the suite to run (default: failsafe)")
-    parser.add_argument("--episodes", type=int, help="episodes per scenario and agent (the suite's 1000)")
-    parser.add_argument("--seed", type=int, help="seed of the first episode (the suite's declared 2000)")
-    parser.add_argument("--workers", type=int, help="parallel episodes (the suite's 2)")
-    parser.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
-    parser.add_argument("--agents", help="comma-separated subset of the suite's agents")
-    parser.add_argument("--executor", default="local", help="local (process pool) or ray")
-    parser.add_argument("--ray-address", help="address of a running Ray cluster (with --executor ray)")
-    parser.add_argument("--resume", action="store_true", help="keep the finished episodes of an earlier run")
-    parser.add_argument("--report", action="store_true", help="only redraw the report of an existing run")
-    parser.add_argument("--out", default="results/failsafe")
-    args = parser.parse_args(argv)
-    out = Path(args.out)
-    wall_path = out / "wall.json"
-    if not args.report:
-        options = (("episodes", args.episodes), ("seed", args.seed), ("workers", args.workers),
-                   ("scenarios", args.scenarios), ("agents", args.agents), ("executor", args.executor),
-                   ("ray-address", args.ray_address))  # fmt: skip
-        extra = [f"--{k}={v}" for k, v in options if v is not None]
-        before = len(benchmark.read_rows(out / "episodes.csv")) if args.resume else 0
-        start = time.perf_counter()
-        code = benchmark.main(["--suite", args.suite, "--out", str(out), "--no-plots", *extra,
-                               *(["--resume"] if args.resume else [])])  # fmt: skip
-        if code != 0:
-            return code
-        rows = benchmark.read_rows(out / "episodes.csv")
-        suite = benchmark.load_suite(args.suite)
-        previous = json.loads(wall_path.read_text()) if args.resume and wall_path.is_file() else {}
-        wall = {"seconds": previous.get("seconds", 0.0) + time.perf_counter() - start,
-                "episodes": previous.get("episodes", 0) + len(rows) - before,
-                "workers": args.workers or suite.workers, "executor": args.executor}  # fmt: skip
-        write_text_atomic(wall_path, json.dumps(wall))
-    wall = json.loads(wall_path.read_text()) if wall_path.is_file() else {"seconds": math.nan, "episodes": 0,
-                                                                          "workers": 0}  # fmt: skip
-    print(write_report(out, wall, args.suite))
-    return 0
+    return campaign_cli.main(__doc__.splitlines()[0], "failsafe", "results/failsafe", write_report, argv)
 
 
 if __name__ == "__main__":

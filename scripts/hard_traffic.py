@@ -14,50 +14,26 @@ Usage: ``python scripts/hard_traffic.py [--episodes 200] [--workers 2] [--resume
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents import benchmark, campaign_report
+from agents import benchmark, campaign_cli, campaign_report
 from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
+from agents.campaign_report import cell
 from gridmpc_env.families import expand_families
 
 COLUMNS = ("episodes", "errors", "collisions at fault (kind)", "not at fault (kind)", "episodes with violations",
            "violation steps", "mean speed [m/s]", "min distance [m]", "start redraws")  # fmt: skip
 
 
-def _ordered(present: Sequence[str], order: Sequence[str]) -> list[str]:
-    return [*(s for s in order if s in present), *(s for s in present if s not in order)]
-
-
-def table(rows: Sequence[dict[str, Any]], order: Sequence[str] = (), agents: Sequence[str] = ()
-          ) -> dict[str, dict[str, dict[str, Any]]]:  # fmt: skip
-    """``{scenario: {agent: tally}}`` over the rows, scenarios and agents in the suite's order."""
-    out: dict[str, dict[str, dict[str, Any]]] = {}
-    for scenario in _ordered(list(dict.fromkeys(r["scenario"] for r in rows)), order):
-        out[scenario] = {}
-        for agent in _ordered(list(dict.fromkeys(r["agent"] for r in rows if r["scenario"] == scenario)), agents):
-            mine = [r for r in rows if r["scenario"] == scenario and r["agent"] == agent]
-            out[scenario][agent] = campaign_report.tally(mine)
-    return out
-
-
 def _short(scenario: str) -> str:
     return scenario.replace("family:", "").replace(":tv_behaviour=", ", ")
 
 
-def _cell(value: Any, digits: int = 2) -> str:
-    if isinstance(value, float):
-        return "-" if not math.isfinite(value) else (f"{value:.{digits}f}" if value % 1 else f"{value:.0f}")
-    return str(value)
-
-
-AGENT_NAMES = {"smpc": "SMPC", "smpc_fmpc": "SMPC + FMPC", "idm": "IDM / MOBIL"}
+AGENT_NAMES = campaign_report.AGENT_NAMES
 
 
 def summary(figures: dict[str, Any]) -> str:
@@ -68,9 +44,9 @@ def summary(figures: dict[str, Any]) -> str:
     speeds = " / ".join(AGENT_NAMES.get(a, a) for a in agents)
     lines = [f"| family, TV behaviour | {head} | mean speed [m/s], {speeds} |", "|---|" + "---|" * (len(agents) + 1)]
     for scenario, by_agent in figures.items():
-        cells = [f"{t['at_fault']} / {t['not_at_fault']} / {_cell(t['violation_episodes'])}" if t else "-"
+        cells = [f"{t['at_fault']} / {t['not_at_fault']} / {cell(t['violation_episodes'])}" if t else "-"
                  for t in (by_agent.get(a) for a in agents)]  # fmt: skip
-        speed = " / ".join(_cell(by_agent[a]["mean_speed"], 1) if a in by_agent else "-" for a in agents)
+        speed = " / ".join(cell(by_agent[a]["mean_speed"], 1) if a in by_agent else "-" for a in agents)
         lines.append(f"| {_short(scenario)} | " + " | ".join(cells) + f" | {speed} |")
     return "\n".join(lines)
 
@@ -82,7 +58,7 @@ def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict
             cells = [t["episodes"], t["errors"], campaign_report.kinds_cell(t["at_fault_kinds"]),
                      campaign_report.kinds_cell(t["not_at_fault_kinds"]), t["violation_episodes"], t["violation_steps"],
                      t["mean_speed"], t["min_distance"], t["start_redraws"]]  # fmt: skip
-            lines.append(f"| {_short(scenario)} | {agent} | " + " | ".join(_cell(c) for c in cells) + " |")
+            lines.append(f"| {_short(scenario)} | {agent} | " + " | ".join(cell(c) for c in cells) + " |")
     episodes = max((t["episodes"] for s in figures.values() for t in s.values()), default=0)
     out = ["# Hard traffic", "", f"{episodes} episodes per family, TV behaviour and agent. Collisions count episodes "
            "(an episode ends at its first); flagged: episodes with a safety-monitor violation.", "",
@@ -144,7 +120,7 @@ def plot(figures: dict[str, Any], path: Path) -> None:
 def write_report(out: Path, wall: dict[str, float], suite: str = "hard") -> str:
     rows = benchmark.read_rows(out / "episodes.csv")
     spec = benchmark.load_suite(suite)
-    figures = table(rows, expand_families(list(spec.scenarios)), spec.agents)
+    figures = campaign_report.table(rows, expand_families(list(spec.scenarios)), spec.agents)
     text = markdown(rows, figures, wall)
     write_text_atomic(out / "hard.md", text)
     causes = campaign_report.cause_lines(rows, "smpc_fmpc")
@@ -159,35 +135,7 @@ def write_report(out: Path, wall: dict[str, float], suite: str = "hard") -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--suite", default="hard", help="the suite to run (default: hard)")
-    parser.add_argument("--episodes", type=int, help="episodes per family, TV behaviour and agent (suite's 200)")
-    parser.add_argument("--seed", type=int, help="seed of the first episode (the suite's declared 1000)")
-    parser.add_argument("--workers", type=int, help="parallel episodes (the suite's 2)")
-    parser.add_argument("--scenarios", help="comma-separated subset of the suite's families")
-    parser.add_argument("--resume", action="store_true", help="keep the finished episodes of an earlier run")
-    parser.add_argument("--report", action="store_true", help="only redraw the report of an existing run")
-    parser.add_argument("--out", default="results/hard")
-    args = parser.parse_args(argv)
-    out = Path(args.out)
-    wall_path = out / "wall.json"
-    if not args.report:
-        extra = [f"--{k}={v}" for k, v in (("episodes", args.episodes), ("seed", args.seed), ("workers", args.workers),
-                                           ("scenarios", args.scenarios)) if v is not None]  # fmt: skip
-        start = time.perf_counter()
-        code = benchmark.main(["--suite", args.suite, "--out", str(out), "--no-plots", *extra,
-                               *(["--resume"] if args.resume else [])])  # fmt: skip
-        if code != 0:
-            return code
-        rows = benchmark.read_rows(out / "episodes.csv")
-        suite = benchmark.load_suite(args.suite)
-        wall = {"seconds": time.perf_counter() - start, "episodes": len(rows),
-                "workers": args.workers or suite.workers}  # fmt: skip
-        write_text_atomic(wall_path, json.dumps(wall))
-    wall = json.loads(wall_path.read_text()) if wall_path.is_file() else {"seconds": math.nan, "episodes": 0,
-                                                                          "workers": 0}  # fmt: skip
-    print(write_report(out, wall, args.suite))
-    return 0
+    return campaign_cli.main(__doc__.splitlines()[0], "hard", "results/hard", write_report, argv)
 
 
 if __name__ == "__main__":
