@@ -181,7 +181,7 @@ class Failsafe:
         band = self.lane_band(x0)
         if not self.settings.responsible_followers or band is None:
             return False
-        grids = scene.grids((states, inputs), 0, self.behind(scene, float(x0[0])))
+        grids = scene.grids((states, inputs), 0, self.behind(scene))
         terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))._replace(lane=band)
         return self.fmpc.verify(x0, inputs, grids.fmpc_regions, terminal) == ""
 
@@ -193,7 +193,7 @@ class Failsafe:
         band = self.lane_band(x_start)
         if not self.settings.responsible_followers or band is None:
             return None
-        skip = self.behind(scene, scene.s_now)
+        skip = self.behind(scene)
         guess = self.terminal_law_rollout(x_start, self.settings.horizon_fmpc)
         for attempt in range(2):
             grids = scene.grids(guess, offset, skip)
@@ -211,27 +211,31 @@ class Failsafe:
 
     def lane_band(self, x) -> tuple[float, float] | None:
         """The range of d that keeps the EV's body inside the lane it is in, if it is inside now."""
-        geometry = self.sets.geometry
-        centre = float(geometry.lane_centre(geometry.lane_index(float(x[2]))))
-        slack = (geometry.lane_width - self.sets.ego_width) / 2 - LANE_SLACK
+        centre = self.lane_centre(float(x[2]))
+        slack = (self.sets.geometry.lane_width - self.sets.ego_width) / 2 - LANE_SLACK
         if slack <= 0 or abs(float(x[2]) - centre) > slack:
             return None
         return centre - slack, centre + slack
 
-    def behind(self, scene: Scene, s_now: float) -> np.ndarray:
+    def behind(self, scene: Scene) -> np.ndarray:
         """TV rows beside or behind the EV now (rear behind its front): while the EV holds its
         lane, such a TV may only run into its side or rear, which is on that TV."""
         present = scene.tvs[:, TV_COLUMN["presence"]] > 0
-        return present & ~self.sets.ahead_of_front(scene.tvs, s_now)
+        return present & ~self.sets.ahead_of_front(scene.tvs, scene.s_now)
 
     def solve(self, x_start, regions, guess: Trajectory, obstacles: Obstacles, s_now=None, margin=0.0) -> MPCSolution:
         """The FMPC toward the terminal set of the lane its guess ends in, ``margin`` inside it."""
         terminal = self.sets.terminal(x_start, guess[0][-1], obstacles, s_now, margin)
-        d_ref = float(np.mean(terminal.d_band)) if np.all(np.isfinite(terminal.d_band)) else None
-        if d_ref is None:
-            d_ref = self.lane_centre(float(x_start[2]))
         v_ref = min(self.reference_speed, terminal.max_speed)
+        d_ref = self.target_d(x_start, terminal)
         return self.fmpc.solve(x_start, regions, d_ref, v_ref, guess, terminal, rng=self.rng())
+
+    def target_d(self, x_start, terminal: Terminal) -> float:
+        """Where the failsafe heads across the road: the centre of its terminal set's band, or,
+        with none (the thesis' set), the centre of the lane it starts in."""
+        if np.all(np.isfinite(terminal.d_band)):
+            return float(np.mean(terminal.d_band))
+        return self.lane_centre(float(x_start[2]))
 
     # --- rollouts (guesses and the terminal law) ---------------------------------------------
     def rollout(self, x_start, skip: int) -> Trajectory:
@@ -270,11 +274,10 @@ class Failsafe:
         if np.isfinite(rear):
             accel = min(accel, 2.0 * (rear - 2.0 - s0 - v0 * horizon) / horizon**2)
         accel = float(np.clip(accel, self.model.u_min[0], 0.0))
-        lane = float(np.mean(terminal.d_band)) if np.all(np.isfinite(terminal.d_band)) else None
+        d_lane = self.target_d(x_start, terminal)
         x = np.empty((n + 1, 4))
         u = np.empty((n, 2))
         x[0] = x_start
-        d_lane = self.lane_centre(float(x_start[2])) if lane is None else lane
         for k in range(n):
             lateral = self.model.lateral_hold(x[k], d_lane)
             a_k = accel if self.model.speed(x[k]) + accel * self.dt >= 0 else -float(self.model.speed(x[k])) / self.dt

@@ -220,19 +220,20 @@ class GridMPCAgent:
         behind. Without it the SMPC accelerates toward the reference speed, leaves the braking
         beyond its horizon, and the FMPC refuses it a step later; the FMPC still decides."""
         rear = None
-        if self.settings.smpc_rear_bound or (self.settings.speed_governor and self.mode == "smpc_fmpc"):
+        governed = self.settings.speed_governor and self.mode == "smpc_fmpc"  # SMPC alone stays the thesis'
+        if self.settings.smpc_rear_bound or governed:
             n_s, n_f = self.settings.horizon_smpc, self.settings.horizon_fmpc
             obstacles = scene.obstacles(grids, n_s - n_f)
             end = np.array([guess[0][-1, 0], 0.0, d_ref, 0.0])  # the set of the lane the SMPC heads for
-            terminal = self.terminal_sets.terminal(x0, end, obstacles, None, self.settings.acceptance_margin,
-                                                   end_step=n_s)  # fmt: skip
-            if self.settings.smpc_rear_bound and len(terminal.rows):
-                # The row that binds at the guess's end speed (the chord of the stopping
-                # condition there): an estimate for the SMPC, exact near that speed.
-                v_end = float(self.model.speed(guess[0][-1]))
-                rear = terminal.rows[None, int(np.argmax(terminal.rows[:, 0] * v_end - terminal.rows[:, 1]))]
-            if self.settings.speed_governor and self.mode == "smpc_fmpc":  # SMPC alone stays the thesis
-                margin = self.settings.acceptance_margin
+            margin = self.settings.acceptance_margin
+            if self.settings.smpc_rear_bound:
+                terminal = self.terminal_sets.terminal(x0, end, obstacles, None, margin, end_step=n_s)
+                if len(terminal.rows):
+                    # The row that binds at the guess's end speed (the chord of the stopping
+                    # condition there): an estimate for the SMPC, exact near that speed.
+                    v_end = float(self.model.speed(guess[0][-1]))
+                    rear = terminal.rows[None, int(np.argmax(terminal.rows[:, 0] * v_end - terminal.rows[:, 1]))]
+            if governed:
                 v_ref = min(v_ref, self.terminal_sets.governor(x0, end, obstacles, n_s, v_ref, margin))
         return self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, guess, rng=self.rng, rear_bound=rear)
 

@@ -71,6 +71,7 @@ class MPCQP:
         self.slot_b = np.array([slots["B"][(k, i, j)] for k in range(n) for i in range(NX) for j in range(NU)])
         self.slot_rs = np.array([slots["Rs"][(k, r)] for k in range(n) for r in range(NR)])
         self.slot_rd = np.array([slots["Rd"][(k, r)] for k in range(n) for r in range(NR)])
+        self.slot_tv = np.array([slots["Tv"][(j,)] for j in range(TERMINAL_ROWS)])
         self.values = np.zeros(len(rows))
         self._fixed_values()
         a.data = self.values[order].copy()
@@ -200,10 +201,9 @@ class MPCQP:
         rows = np.zeros((0, 2)) if terminal_rows is None else np.asarray(terminal_rows, dtype=float).reshape(-1, 2)
         if len(rows) > TERMINAL_ROWS:
             raise ValueError(f"at most {TERMINAL_ROWS} terminal rows, got {len(rows)}")
-        for j in range(TERMINAL_ROWS):
-            slope, bound = rows[j] if j < len(rows) else (0.0, np.inf)
-            v[self.slots["Tv"][(j,)]] = slope
-            up[self.row_terminal + j] = bound
+        padded = np.vstack([rows, np.tile([0.0, np.inf], (TERMINAL_ROWS - len(rows), 1))])  # unused: inactive
+        v[self.slot_tv] = padded[:, 0]
+        up[self.row_terminal : self.row_terminal + TERMINAL_ROWS] = padded[:, 1]
         if np.any(lo > up) or np.any(up == -np.inf) or np.any(lo == np.inf):  # an empty set: infeasible, no solve
             nan = np.full(self.n_z, np.nan)
             return QPResult(nan[: self.n_x].reshape(n, NX), nan[self.n_x :].reshape(n, NU), "empty bounds", False, 0)

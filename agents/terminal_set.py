@@ -81,7 +81,8 @@ class TerminalSets:
         """The TVs' braking bound, noise included [m/s^2]."""
         self.lateral = (float(tv.u_min[1]), float(tv.u_max[1]), float(tv.v_min[1]), float(tv.v_max[1]))
         noise = np.array(env.config.tv_model.observation_noise_bound)
-        self.noise_d, self.noise_vd = float(noise[2]), float(noise[3])
+        self.noise_s, self.noise_d, self.noise_vd = float(noise[0]), float(noise[2]), float(noise[3])
+        """The worst measurement error of a TV's s, d and v_d [m, m, m/s]."""
 
     # --- the obstacles -----------------------------------------------------------------------
     def obstacles(self, tvs: np.ndarray, grids: PlannerGrids, offset: int, s_now: float, v_now: float,
@@ -323,16 +324,6 @@ class TerminalSets:
         the EV: they may not cut in ahead of it."""
         rear = rows[:, TV_COLUMN["s"]] - rows[:, TV_COLUMN["length"]] / 2 + self.noise_s + self.settings.beside_margin
         return rear > s_now + self.ego_length / 2
-
-    @property
-    def noise_s(self) -> float:
-        return float(self.env.config.tv_model.observation_noise_bound[0])
-
-    def safe_speed(self, x, obstacles: Obstacles) -> float:
-        """v_TV*: the speed of the slowest observed TV ahead that the set holds the EV behind."""
-        centre = float(self.geometry.lane_centre(self.geometry.lane_index(float(x[2]))))
-        relevant = self.relevant_ahead(float(x[0]), centre, obstacles)[: obstacles.observed]
-        return self.speed_of(relevant, obstacles.rows[: obstacles.observed])
 
     def speed_of(self, relevant: np.ndarray, rows: np.ndarray) -> float:
         if not relevant.any():
