@@ -104,6 +104,7 @@ class BicycleModel:
         jac = [x_next, ca.jacobian(x_next, x), ca.jacobian(x_next, u)]
         self.f_jac = ca.Function("f_jac", [x, u, s_offset], jac)
         self._jac_map: dict[int, ca.Function] = {}
+        self._rollout_map: dict[int, ca.Function] = {}
 
     def _rhs(self, x: ca.SX, u: ca.SX, s_offset: ca.SX) -> ca.SX:
         s, v, d, phi = x[0], x[1], x[2], x[3]
@@ -124,10 +125,15 @@ class BicycleModel:
         return np.asarray(self.f(x, u, s_offset)).ravel()
 
     def rollout(self, x0: np.ndarray, u: np.ndarray, s_offset: float = 0.0) -> np.ndarray:
-        out = np.empty((len(u) + 1, 4))
+        """States x_0..x_N under inputs u (N, 2): one casadi call of ``f`` accumulated over the
+        N steps (``mapaccum``), bit-identical to stepping ``f`` N times."""
+        n = len(u)
+        out = np.empty((n + 1, 4))
         out[0] = x0
-        for k, uk in enumerate(u):
-            out[k + 1] = self.step(out[k], uk, s_offset)
+        if n:
+            if n not in self._rollout_map:
+                self._rollout_map[n] = self.f.mapaccum(n)
+            out[1:] = np.asarray(self._rollout_map[n](x0, np.asarray(u, dtype=float).T, s_offset)).T
         return out
 
     def linearize(

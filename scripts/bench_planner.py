@@ -1,30 +1,43 @@
-"""Planner time per env step (grid + regions + SMPC + FMPC) against the TVs in range.
+"""Planner time per env step (grid + regions + SMPC + FMPC) with 1, 2, 4 and 8 TVs.
 
 The combined planner drives seeded random traffic with 1, 2, 4 and 8 TVs placed around
-the EV, for the point-mass and the bicycle EV; step times are grouped by the number of
-TVs actually in range and reported as median / p95 / max and as a fraction of dt, with
-how often each MPC was feasible.
+the EV, for the point-mass and the bicycle EV. Every episode runs ``--repeats`` times
+(same seed, same trajectory: checked); each step keeps its best wall and thread CPU time
+over the repeats, which strips most of a noisy machine's interference. Reported per TV
+count: median / p95 of the step, the grid + regions part (both horizons), and the 8-TV
+time against the 1-TV time.
+
+``--baseline REV`` measures the code at git revision REV (checked out in a temporary
+worktree, run in a subprocess with that worktree first on the path) in the same
+invocation, interleaved model by model with the working tree, and prints both and their
+ratio. ``--throughput N`` also times N episodes of the ``safety`` family on 2 workers
+through the benchmark CLI (episodes per minute), for each revision.
 
 Thesis 4.3's compute-time analysis: ``--plot`` draws the box plot of planner time per step
 against the number of TVs in range for both EV models.
 
-Usage: ``python scripts/bench_planner.py [--seeds 4] [--json out.json] [--plot out.png]``
+Usage: ``python scripts/bench_planner.py [--seeds 4] [--repeats 3] [--baseline REV]
+[--throughput 40] [--json out.json] [--plot out.png]``
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from agents.atomic import write_text_atomic
-from agents.episode import run_episode
-
 COUNTS = (1, 2, 4, 8)
+MODELS = ("point_mass", "bicycle")
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def traffic(count: int, model: str) -> dict:
@@ -35,6 +48,150 @@ def traffic(count: int, model: str) -> dict:
         "traffic": {"count": [count, count], "s_ahead": [-45.0, 95.0], "speed": [24.0, 28.0], "p_lc": [0.1, 0.4],
                     "maneuver_start": [2.0, 10.0], "min_gap": 8.0},
     }  # fmt: skip
+
+
+def drive(model: str, count: int, seed: int) -> dict[str, list]:
+    """One episode of SMPC + FMPC: per step the wall and thread CPU time of ``predict``, the
+    grid and region time, the TVs in the detection range and the action."""
+    from agents import make_agent
+    from gridmpc_env.env import unwrap
+    from gridmpc_env.registration import make_env
+
+    env = make_env("random_two_lane", traffic(count, model))
+    agent = make_agent("smpc_fmpc", env)
+    obs, info = env.reset(seed=seed)
+    agent.reset(seed=seed)
+    record: dict[str, list] = defaultdict(list)
+    done = False
+    while not done:
+        wall, cpu = time.perf_counter(), time.thread_time()
+        action, _ = agent.predict(obs)
+        record["cpu_ms"].append((time.thread_time() - cpu) * 1e3)
+        record["wall_ms"].append((time.perf_counter() - wall) * 1e3)
+        step = agent.last_step_info
+        record["grid_ms"].append(step["grid_ms"] + step["hull_ms"])
+        ds = info["tv_true_states"][:, 0] - obs["ego"][0]
+        record["in_range"].append(int(np.sum((ds >= -50.0) & (ds <= 100.0))))  # the env's detection range
+        record["action"].append([float(a) for a in action])
+        record["feasible"].append([bool(step["smpc_feasible"]), step["fmpc_feasible"]])
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    unwrap(env).close()
+    return dict(record)
+
+
+class Revision:
+    """A subprocess that drives episodes on the code of ``tree`` (None: this working tree),
+    one JSON request and reply per line, so that two revisions can take turns."""
+
+    def __init__(self, tree: Path | None) -> None:
+        env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(tree or ROOT), env.get("PYTHONPATH", "")]))
+        code = f"import sys; sys.path.insert(0, {str(ROOT / 'scripts')!r}); import bench_planner; bench_planner.serve()"
+        self.process = subprocess.Popen([sys.executable, "-c", code], env=env, cwd=tree or ROOT, text=True,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE)  # fmt: skip
+
+    def drive(self, model: str, count: int, seed: int) -> dict[str, list]:
+        assert self.process.stdin and self.process.stdout
+        self.process.stdin.write(json.dumps([model, count, seed]) + "\n")
+        self.process.stdin.flush()
+        reply = self.process.stdout.readline()
+        if not reply:
+            raise RuntimeError(f"the benchmark process for {model}, {count} TVs, seed {seed} died")
+        return json.loads(reply)
+
+    def close(self) -> None:
+        if self.process.stdin:
+            self.process.stdin.close()
+        self.process.wait(timeout=60)
+
+
+def serve() -> None:
+    """The :class:`Revision` side: drive the requested episodes until stdin closes."""
+    out = sys.stdout
+    sys.stdout = sys.stderr  # anything the code under test prints stays out of the replies
+    for line in sys.stdin:
+        model, count, seed = json.loads(line)
+        out.write(json.dumps(drive(model, count, seed)) + "\n")
+        out.flush()
+
+
+def measure(revisions: dict[str, Revision], model: str, seeds: int, repeats: int, counts: Sequence[int]) -> dict:
+    """Best-of-``repeats`` step times of every (TV count, seed) episode of one EV model, per
+    revision; the revisions take turns run by run, so load on the machine hits them alike."""
+    for revision in revisions.values():
+        revision.drive(model, 1, 10_000)  # warm-up: imports, caches, compiled kernels
+    episodes: dict[str, list] = {name: [] for name in revisions}
+    for count in counts:
+        for seed in range(seeds):
+            runs: dict[str, list] = {name: [] for name in revisions}
+            for _ in range(repeats):
+                for name, revision in revisions.items():
+                    runs[name].append(revision.drive(model, count, seed))
+            for name, done in runs.items():
+                if any(run["action"] != done[0]["action"] for run in done[1:]):
+                    raise RuntimeError(f"{name}: {model}, {count} TVs, seed {seed}: repeats drove different actions")
+                best = {
+                    key: np.min([run[key] for run in done], axis=0).tolist() for key in ("wall_ms", "cpu_ms", "grid_ms")
+                }
+                episodes[name].append({"count": count, "seed": seed, **best, "in_range": done[0]["in_range"],
+                                       "action": done[0]["action"], "feasible": done[0]["feasible"]})  # fmt: skip
+    return {name: {"model": model, "episodes": eps} for name, eps in episodes.items()}
+
+
+def summary(measured: dict) -> dict[int, dict[str, float]]:
+    """Per TV count: steps and median / p95 of wall, CPU and grid + regions [ms]."""
+    rows = {}
+    for count in sorted({e["count"] for e in measured["episodes"]}):
+        eps = [e for e in measured["episodes"] if e["count"] == count]
+        row: dict[str, float] = {"steps": float(sum(len(e["wall_ms"]) for e in eps))}
+        for key in ("wall_ms", "cpu_ms", "grid_ms"):
+            values = np.concatenate([e[key] for e in eps])
+            row[f"{key}_p50"], row[f"{key}_p95"] = float(np.median(values)), float(np.percentile(values, 95))
+        rows[count] = row
+    return rows
+
+
+def throughput(episodes: int, tree: Path | None) -> float:
+    """Episodes per minute of SMPC + FMPC on the ``safety`` family, 2 workers, via the CLI."""
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(tree or ROOT), env.get("PYTHONPATH", "")]))
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-m", "agents.benchmark", "--scenarios", "family:safety",
+                   "--agents", "smpc_fmpc", "--episodes", str(episodes), "--seed", "0", "--workers", "2",
+                   "--no-plots", "--out", tmp]  # fmt: skip
+        start = time.perf_counter()
+        subprocess.run(command, env=env, cwd=tree or ROOT, check=True, stdout=subprocess.DEVNULL)
+        return episodes / ((time.perf_counter() - start) / 60.0)
+
+
+def agreement(current: dict, baseline: dict) -> dict[str, float]:
+    """Largest action difference and how many steps' feasibility flags differ."""
+    diff, flags, steps = 0.0, 0, 0
+    for a, b in zip(current["episodes"], baseline["episodes"], strict=True):
+        n = min(len(a["action"]), len(b["action"]))
+        diff = max(diff, float(np.abs(np.array(a["action"][:n]) - np.array(b["action"][:n])).max(initial=0.0)))
+        flags += sum(fa != fb for fa, fb in zip(a["feasible"][:n], b["feasible"][:n], strict=True))
+        steps += n
+    return {"max_action_diff": diff, "feasibility_differences": flags, "steps": steps}
+
+
+def print_table(model: str, rows: dict, base: dict | None) -> None:
+    print(f"\n{model}: planner ms per step, best of the repeats (dt = 200 ms)")
+    head = f"{'TVs':>4} {'steps':>6} {'wall p50':>9} {'wall p95':>9} {'cpu p50':>8} {'cpu p95':>8} {'grid p50':>9}"
+    print(head + ("   baseline: wall p50  p95  cpu p50  grid p50 | speed-up p50" if base else ""))
+    for count, r in rows.items():
+        line = (f"{count:>4} {int(r['steps']):>6} {r['wall_ms_p50']:>9.2f} {r['wall_ms_p95']:>9.2f} "
+                f"{r['cpu_ms_p50']:>8.2f} {r['cpu_ms_p95']:>8.2f} {r['grid_ms_p50']:>9.2f}")  # fmt: skip
+        if base:
+            b = base[count]
+            line += (f"   {b['wall_ms_p50']:>15.2f} {b['wall_ms_p95']:>5.2f} {b['cpu_ms_p50']:>8.2f} "
+                     f"{b['grid_ms_p50']:>9.2f} | {b['wall_ms_p50'] / r['wall_ms_p50']:>5.2f}x")  # fmt: skip
+        print(line)
+    most, least = max(rows), min(rows)
+    scale = rows[most]["wall_ms_p50"] / rows[least]["wall_ms_p50"]
+    print(f"{most} TVs / {least} TV (wall p50): {scale:.2f}x"
+          + (f"   baseline {base[most]['wall_ms_p50'] / base[least]['wall_ms_p50']:.2f}x" if base else ""))  # fmt: skip
 
 
 def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
@@ -53,13 +210,13 @@ def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
         ax.set(xlabel="TVs in range", title=f"{model} EV", yscale="log")
         ax.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
         ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.set_yticks([2, 3, 5, 10, 20, 50])
+        ax.set_yticks([0.5, 1, 2, 5, 10, 20])
         ax.grid(alpha=0.3, which="both")
         for n in counts:
             ax.annotate(f"n={len(times[n])}", (n, min(times[n])), textcoords="offset points", xytext=(0, -12),
                         ha="center", fontsize=7)  # fmt: skip
-    np.atleast_1d(axes)[0].set_ylabel("planner time per step [ms]")
-    fig.suptitle("Grid + regions + SMPC + FMPC per 200 ms step")
+    np.atleast_1d(axes)[0].set_ylabel("planner wall time per step [ms]")
+    fig.suptitle("Grid + regions + SMPC + FMPC per 200 ms step (best of repeats)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -67,48 +224,62 @@ def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--seeds", type=int, default=4, help="episodes per TV count (default 4)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each episode; a step keeps its best (3)")
+    parser.add_argument("--counts", default=",".join(map(str, COUNTS)), help="TV counts (1,2,4,8)")
+    parser.add_argument("--baseline", help="git revision to measure beside the working tree")
+    parser.add_argument("--throughput", type=int, default=0, help="also time N safety-family episodes (0: skip)")
     parser.add_argument("--json")
     parser.add_argument("--plot", help="PNG of the box plot: planner ms per step against TVs in range")
     args = parser.parse_args(argv)
-    table: dict[str, dict] = {}
-    samples: dict[str, dict[int, list[float]]] = {}
-    for model in ("point_mass", "bicycle"):
-        times: dict[int, list[float]] = defaultdict(list)
-        parts: dict[str, list[float]] = defaultdict(list)
-        feasible = {"smpc": [], "fmpc": []}
-        for count in COUNTS:
-            for seed in range(args.seeds):
-                log = run_episode("random_two_lane", "smpc_fmpc", seed, env_config=traffic(count, model))
-                for ego, tvs, step in zip(log.ego, log.tvs, log.steps, strict=True):
-                    ds = tvs[:, 0] - ego[0]
-                    in_range = int(np.sum((ds >= -50.0) & (ds <= 100.0)))  # the env's detection range
-                    times[in_range].append(step["total_ms"])
-                    for key in ("grid_ms", "hull_ms", "smpc_ms", "fmpc_ms"):
-                        parts[key].append(step[key])
-                    feasible["smpc"].append(step["smpc_feasible"])
-                    if step["fmpc_feasible"] is not None:
-                        feasible["fmpc"].append(step["fmpc_feasible"])
-        rows = {}
-        print(f"\n{model}: planner ms per step (dt = 200 ms)")
-        print(f"{'TVs in range':>12} {'steps':>6} {'median':>7} {'p95':>7} {'max':>7} {'median/dt':>9}")
-        for n in sorted(times):
-            v = np.array(times[n])
-            rows[n] = {"steps": len(v), "median_ms": float(np.median(v)), "p95_ms": float(np.percentile(v, 95)),
-                       "max_ms": float(v.max())}  # fmt: skip
-            print(f"{n:>12} {len(v):>6} {rows[n]['median_ms']:>7.2f} {rows[n]['p95_ms']:>7.2f} "
-                  f"{rows[n]['max_ms']:>7.2f} {rows[n]['median_ms'] / 200:>9.3f}")  # fmt: skip
-        split = {k: float(np.median(v)) for k, v in parts.items()}
-        rates = {k: float(np.mean(v)) for k, v in feasible.items()}
-        print("median split [ms]:", {k: round(v, 2) for k, v in split.items()})
-        print(f"feasible: SMPC {rates['smpc']:.1%}, FMPC {rates['fmpc']:.1%} of the steps it was solved")
-        table[model] = {"by_tvs_in_range": rows, "median_split_ms": split, "feasible": rates}
-        samples[model] = dict(times)
+    counts = tuple(int(c) for c in args.counts.split(","))
+    report: dict = {"seeds": args.seeds, "repeats": args.repeats, "baseline": args.baseline, "models": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = None
+        if args.baseline:
+            tree = Path(tmp) / "baseline"
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--quiet", str(tree), args.baseline],
+                           check=True)  # fmt: skip
+        try:
+            samples: dict[str, dict[int, list[float]]] = {}
+            revisions = {"current": Revision(None)} | ({"baseline": Revision(tree)} if tree else {})
+            for model in MODELS:
+                measured = measure(revisions, model, args.seeds, args.repeats, counts)
+                current, base = measured["current"], measured.get("baseline")
+                rows = summary(current)
+                entry: dict = {"current": rows}
+                if base:
+                    entry["baseline"] = summary(base)
+                    entry["agreement"] = agreement(current, base)
+                print_table(model, rows, entry.get("baseline"))
+                if base:
+                    print("decisions against the baseline:", entry["agreement"])
+                report["models"][model] = entry
+                in_range: dict[int, list[float]] = defaultdict(list)
+                for e in current["episodes"]:
+                    for n, ms in zip(e["in_range"], e["wall_ms"], strict=True):
+                        in_range[n].append(ms)
+                samples[model] = dict(in_range)
+            for revision in revisions.values():
+                revision.close()
+            if args.throughput:
+                rates = {"current": throughput(args.throughput, None)}
+                if tree:
+                    rates["baseline"] = throughput(args.throughput, tree)
+                report["throughput_episodes_per_min"] = rates
+                print("\nsafety family, 2 workers, episodes per minute:",
+                      {k: round(v, 1) for k, v in rates.items()})  # fmt: skip
+        finally:
+            if tree:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
     if args.plot:
         box_plot(samples, args.plot)
         print(f"box plot: {args.plot}")
     if args.json:
-        write_text_atomic(Path(args.json), json.dumps(table, indent=2))
+        sys.path.insert(0, str(ROOT))
+        from agents.atomic import write_text_atomic
+
+        write_text_atomic(Path(args.json), json.dumps(report, indent=2))
     return 0
 
 

@@ -32,9 +32,24 @@ def test_pth_sweep_writes_table_and_plot(tmp_path: Path) -> None:
 def test_planner_time_box_plot(tmp_path: Path) -> None:
     bench = _script("bench_planner")
     out = tmp_path / "box.png"
-    assert bench.main(["--seeds", "1", "--plot", str(out), "--json", str(tmp_path / "t.json")]) == 0
-    table = json.loads((tmp_path / "t.json").read_text())
+    argv = ["--seeds", "1", "--repeats", "2", "--counts", "1,4", "--plot", str(out), "--json", str(tmp_path / "t.json")]
+    assert bench.main(argv) == 0  # the repeats must drive identical actions, else it raises
+    table = json.loads((tmp_path / "t.json").read_text())["models"]
     assert set(table) == {"point_mass", "bicycle"} and out.stat().st_size > 20_000
+    rows = table["point_mass"]["current"]
+    assert set(rows) == {"1", "4"} and 0 < rows["1"]["grid_ms_p50"] < rows["1"]["wall_ms_p50"]
+
+
+def test_planner_bench_against_a_baseline_revision(tmp_path: Path) -> None:
+    """--baseline HEAD checks HEAD out beside the working tree; where the planner code is
+    unchanged the decisions agree exactly."""
+    bench = _script("bench_planner")
+    argv = ["--seeds", "1", "--repeats", "1", "--counts", "2", "--baseline", "HEAD", "--json", str(tmp_path / "t.json")]
+    assert bench.main(argv) == 0
+    report = json.loads((tmp_path / "t.json").read_text())
+    agreement = report["models"]["point_mass"]["agreement"]
+    assert agreement["steps"] > 0 and agreement["feasibility_differences"] == 0
+    assert "baseline" in report["models"]["bicycle"]
 
 
 def test_fault_injection_writes_table_and_plot(tmp_path: Path) -> None:

@@ -40,6 +40,7 @@ import numpy as np
 
 from gridmpc_env.grid.bresenham import lines_free
 from gridmpc_env.grid.geometry import GridStrips, GridWindow
+from gridmpc_env.grid.region_kernel import KIND_NAMES, regions_kernel
 
 _EPS = 1e-9
 
@@ -101,6 +102,7 @@ def admissible_regions(
     ev_width: float,
     reach: np.ndarray | float,
     rear_margin: float = 1.0,
+    compiled: bool = True,
 ) -> Regions:
     """Admissible convex region per step around the EV's predicted positions.
 
@@ -113,17 +115,27 @@ def admissible_regions(
         reach: distance of the front column ahead of the EV's front [m], scalar or (H,);
             typically one step of travel plus a margin.
         rear_margin: distance of the rear column behind the EV's rear [m].
+        compiled: run steps 1-6, the check and the repair in the compiled kernel
+            (:mod:`gridmpc_env.grid.region_kernel`, the same regions); False runs this
+            module's batched numpy form, the kernel's reference.
     """
     occupied = np.asarray(occupied, dtype=bool)
     n_h, n_s, n_d = occupied.shape
     strips = GridStrips.of_window(grid, n_h) if isinstance(grid, GridWindow) else grid
-    free = ~occupied
     ev_s = np.broadcast_to(np.asarray(ev_s, dtype=float), (n_h,))
     ev_d = np.broadcast_to(np.asarray(ev_d, dtype=float), (n_h,))
     reach = np.broadcast_to(np.asarray(reach, dtype=float), (n_h,))
+    s0 = strips.s0()
+    if compiled:
+        valid, vertices, a, b, code = regions_kernel(
+            np.ascontiguousarray(occupied), s0.astype(float), np.ascontiguousarray(ev_s), np.ascontiguousarray(ev_d),
+            np.ascontiguousarray(reach), float(ev_length), float(ev_width), float(rear_margin), float(strips.cell_s),
+            float(strips.cell_d), float(strips.d0),
+        )  # fmt: skip
+        return Regions(valid, vertices, a, b, np.array(KIND_NAMES)[code])
+    free = ~occupied
     steps = np.arange(n_h)
     rows = np.arange(n_d)
-    s0 = strips.s0()
 
     def col(s: np.ndarray) -> np.ndarray:  # local column of s in each step's strip
         return np.clip(np.floor((s - s0) / strips.cell_s + _EPS).astype(np.int64), 0, n_s - 1)
@@ -135,7 +147,6 @@ def admissible_regions(
     i_front = col(ev_s + ev_length / 2 + reach)
     i_ev = col(ev_s)
     j_r1, j_r2, j_ev = row(ev_d - ev_width / 2 + _EPS), row(ev_d + ev_width / 2 - _EPS), row(ev_d)
-
     # Step 2: C_free, the front cells both rear corners see (lines drawn rear -> front).
     corners = np.stack([np.stack([i_rear, j_r1], -1), np.stack([i_rear, j_r2], -1)], axis=1)  # (H, 2, 2)
     front_cells = np.stack(np.broadcast_arrays(i_front[:, None], rows[None, :]), -1)  # (H, n_d, 2)
@@ -362,7 +373,7 @@ def _clear(occupied, strips, h_of, a, b, i_rear, i_front, sides: bool = False):
         return (clear, low_hit, up_hit) if sides else clear
     cs = strips.s0()[h_of[poly]] + (i + 0.5) * strips.cell_s
     cd = strips.d0 + (j + 0.5) * strips.cell_d
-    reach = np.abs(a) @ np.array([strips.cell_s / 2, strips.cell_d / 2])  # (P, 4)
+    reach = np.abs(a[..., 0]) * (strips.cell_s / 2) + np.abs(a[..., 1]) * (strips.cell_d / 2)  # (P, 4)
     proj = a[poly, :, 0] * cs[:, None] + a[poly, :, 1] * cd[:, None]
     margin = proj - reach[poly] - b[poly]  # >= 0 on an edge that separates the cell
     hit = ~np.any(margin >= -_EPS, axis=1)
