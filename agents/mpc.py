@@ -89,6 +89,9 @@ class GridMPC:
             q[3] *= 100.0  # phi [rad] is ~10x smaller than v_d [m/s]
         r = np.array([weights.accel, weights.lateral_input / lateral_range**2])
         self.qp = MPCQP(horizon, q, r, weights.terminal * q, solver)
+        bounds = (model.x_min, model.x_max, model.u_min, model.u_max)
+        self._model_bounds = tuple(np.tile(b, (horizon, 1)) for b in bounds)
+        """The model's state and input bounds at every step (copied per solve)."""
 
     def solve(
         self,
@@ -184,9 +187,8 @@ class GridMPC:
         return self._violation(x, u, regions, bounds_x, bounds_u, rows)
 
     def _bounds(self, terminal: Terminal | None, pinned: bool = True):
-        n, model = self.n, self.model
-        x_lo, x_hi = np.tile(model.x_min, (n, 1)), np.tile(model.x_max, (n, 1))
-        u_lo, u_hi = np.tile(model.u_min, (n, 1)), np.tile(model.u_max, (n, 1))
+        model = self.model
+        x_lo, x_hi, u_lo, u_hi = (bound.copy() for bound in self._model_bounds)
         if terminal is not None:
             x_hi[-1, 1] = min(x_hi[-1, 1], max(terminal.max_speed, model.x_min[1]))
             x_lo[-1, 2] = max(x_lo[-1, 2], terminal.d_band[0])

@@ -39,6 +39,7 @@ TERMINAL_ROWS = 8
 """Speed intervals of the piecewise-linear bound on the stopping condition (QP rows)."""
 _SAMPLES = 16
 """Speeds per interval at which a row is checked against g (raised where g lies above)."""
+_SPANS = np.arange(TERMINAL_ROWS)[:, None] * _SAMPLES + np.arange(_SAMPLES + 1)
 
 
 class Obstacles(NamedTuple):
@@ -244,10 +245,8 @@ class TerminalSets:
         g_knots = g[::_SAMPLES]
         slope = np.diff(g_knots) / np.diff(knots)
         intercept = g_knots[:-1] - slope * knots[:-1]
-        excess = np.zeros(TERMINAL_ROWS)
-        for j in range(TERMINAL_ROWS):
-            span = slice(j * _SAMPLES, (j + 1) * _SAMPLES + 1)
-            excess[j] = max(float(np.max(g[span] - (slope[j] * fine[span] + intercept[j]))), 0.0)
+        spans = _SPANS  # the samples of each interval, its knots included
+        excess = np.maximum(np.max(g[spans] - (slope[:, None] * fine[spans] + intercept[:, None]), axis=1), 0.0)
         return np.stack([slope, -(intercept + excess)], axis=1)
 
     def speed_cap(self, x_start, steps: int) -> float:

@@ -32,6 +32,23 @@ def test_model_reproduces_the_env(scenario: str, start_s: float) -> None:
         x = base.ego.state.copy()
 
 
+@pytest.mark.parametrize("scenario", ["thesis_linear_lk", "thesis_bicycle_lc"])
+def test_rollouts_equal_stepping_bit_for_bit(scenario: str) -> None:
+    """The compiled point-mass rollout and the bicycle's mapaccum give exactly the states of
+    numpy's A x + B u (point mass) and of the casadi step function (bicycle), step by step."""
+    model = make_model(unwrap(gym.make("gridmpc-highway-v0", scenario=scenario)))
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x0 = rng.normal([300.0, 25.0, 3.0, 0.0], [200.0, 5.0, 2.0, 0.05])
+        u = rng.uniform(model.u_min, model.u_max, (int(rng.integers(1, 25)), 2))
+        stepped = [x0]
+        for uk in u:
+            prev = stepped[-1]
+            stepped.append(model.a @ prev + model.b @ uk if isinstance(model, PointMassModel)
+                           else np.asarray(model.f(prev, uk, 40.0)).ravel())  # fmt: skip
+        assert np.array_equal(model.rollout(x0, u, 40.0), np.array(stepped))
+
+
 def test_bicycle_linearization_matches_finite_differences() -> None:
     base = unwrap(gym.make("gridmpc-highway-v0", scenario="thesis_curved_two_tv"))
     model = BicycleModel(base)
