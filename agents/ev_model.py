@@ -70,6 +70,33 @@ class PointMassModel:
         return float(-0.2 * (x[2] - d_ref) - 0.8 * x[3])
 
 
+class _Buffered:
+    """A casadi Function evaluated through its buffer (``Function.buffer``): the same
+    computation as calling it, without the per-call conversion to and from DM (about 40 us
+    against 1 us). Inputs are given as arrays in the order of the function's column-major
+    storage (a 4 x n input: the n columns, i.e. an (n, 4) array); outputs come back flat,
+    in the same order. Every input and output must be dense."""
+
+    def __init__(self, function: ca.Function) -> None:
+        for i in range(function.n_in()):
+            assert function.sparsity_in(i).is_dense(), f"{function.name()}: input {i} is sparse"
+        for i in range(function.n_out()):
+            assert function.sparsity_out(i).is_dense(), f"{function.name()}: output {i} is sparse"
+        self.buffer, self._eval = function.buffer()
+        self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._res = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, arg in enumerate(self._args):
+            self.buffer.set_arg(i, memoryview(arg))
+        for i, res in enumerate(self._res):
+            self.buffer.set_res(i, memoryview(res))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for slot, value in zip(self._args, args, strict=True):
+            slot[:] = np.ravel(value)
+        self._eval()
+        return [res.copy() for res in self._res]
+
+
 @njit(cache=True)
 def _linear_rollout(a: np.ndarray, b: np.ndarray, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """x_{k+1} = A x_k + B u_k, compiled: the sums run in the order numpy's ``A @ x + B @ u``
@@ -117,10 +144,11 @@ class BicycleModel:
         for _ in range(cfg.substeps):  # the env's explicit Euler sub-steps
             x_next = x_next + dt_sub * self._rhs(x_next, u, s_offset)
         self.f = ca.Function("f", [x, u, s_offset], [x_next])
-        jac = [x_next, ca.jacobian(x_next, x), ca.jacobian(x_next, u)]
+        jac = [x_next, ca.densify(ca.jacobian(x_next, x)), ca.densify(ca.jacobian(x_next, u))]
         self.f_jac = ca.Function("f_jac", [x, u, s_offset], jac)
-        self._jac_map: dict[int, ca.Function] = {}
-        self._rollout_map: dict[int, ca.Function] = {}
+        self._step = _Buffered(self.f)
+        self._jac_map: dict[int, _Buffered] = {}
+        self._rollout_map: dict[int, _Buffered] = {}
 
     def _rhs(self, x: ca.SX, u: ca.SX, s_offset: ca.SX) -> ca.SX:
         s, v, d, phi = x[0], x[1], x[2], x[3]
@@ -138,7 +166,7 @@ class BicycleModel:
         return np.array([s, speed, d, heading])
 
     def step(self, x: np.ndarray, u: np.ndarray, s_offset: float = 0.0) -> np.ndarray:
-        return np.asarray(self.f(x, u, s_offset)).ravel()
+        return self._step(x, u, s_offset)[0]
 
     def rollout(self, x0: np.ndarray, u: np.ndarray, s_offset: float = 0.0) -> np.ndarray:
         """States x_0..x_N under inputs u (N, 2): one casadi call of ``f`` accumulated over the
@@ -148,8 +176,8 @@ class BicycleModel:
         out[0] = x0
         if n:
             if n not in self._rollout_map:
-                self._rollout_map[n] = self.f.mapaccum(n)
-            out[1:] = np.asarray(self._rollout_map[n](x0, np.asarray(u, dtype=float).T, s_offset)).T
+                self._rollout_map[n] = _Buffered(self.f.mapaccum(n))
+            out[1:] = self._rollout_map[n](x0, u, np.full(n, s_offset))[0].reshape(n, 4)
         return out
 
     def linearize(
@@ -158,11 +186,13 @@ class BicycleModel:
         """A_k, B_k, c_k of x+ ~ A_k x + B_k u + c_k around (x_k, u_k), batched over k."""
         n = len(u)
         if n not in self._jac_map:
-            self._jac_map[n] = self.f_jac.map(n)
-        f, jx, ju = self._jac_map[n](x[:n].T, u.T, s_offset)
-        f = np.asarray(f).T
-        a = np.asarray(jx).reshape(4, n, 4).transpose(1, 0, 2)
-        b = np.asarray(ju).reshape(4, n, 2).transpose(1, 0, 2)
+            self._jac_map[n] = _Buffered(self.f_jac.map(n))
+        f, jx, ju = self._jac_map[n](x[:n], u, np.full(n, s_offset))
+        f = f.reshape(n, 4)
+        # Column-major 4 x 4n and 4 x 2n (column k * 4 + j: d x+_k / d x_k[j]), laid out row by
+        # row as casadi's DM would be: einsum's summation order follows the memory layout.
+        a = np.ascontiguousarray(jx.reshape(4 * n, 4).T).reshape(4, n, 4).transpose(1, 0, 2)
+        b = np.ascontiguousarray(ju.reshape(2 * n, 4).T).reshape(4, n, 2).transpose(1, 0, 2)
         c = f - np.einsum("kij,kj->ki", a, x[:n]) - np.einsum("kij,kj->ki", b, u)
         return a, b, c
 

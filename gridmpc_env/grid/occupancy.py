@@ -165,7 +165,11 @@ def probabilistic_grid(
         return np.zeros((n_steps, grid.n_s, grid.n_d))
     f_s, f_d = _factors(grid, prediction, lengths, widths, mode)
     weighted = f_s * prediction.weights[:, :, None, None]
-    total = np.einsum("tmhi,tmhj->hij", weighted, f_d, optimize=True)
+    n_tm, (n_h, n_s), n_d = weighted.shape[0] * weighted.shape[1], weighted.shape[2:], f_d.shape[-1]
+    # einsum("tmhi,tmhj->hij") as the batched matmul its optimizer picks, without the path search
+    total = np.matmul(
+        weighted.reshape(n_tm, n_h, n_s).transpose(1, 2, 0), f_d.reshape(n_tm, n_h, n_d).transpose(1, 0, 2)
+    )
     return np.clip(total, 0.0, 1.0) if mode == "exact" else total
 
 

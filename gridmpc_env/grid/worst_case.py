@@ -80,5 +80,5 @@ def worst_case_grid(
     hit_s = (s_edges[..., :-1] <= s_hi[..., None]) & (s_edges[..., 1:] >= s_lo[..., None])  # (n, H+1, n_s)
     hit_d = (d_edges[:-1] <= d_hi[..., None]) & (d_edges[1:] >= d_lo[..., None])  # (n, H+1, n_d)
     # OR over TVs of outer products = a positive count in one batched matrix product.
-    counts = np.einsum("thi,thj->hij", hit_s.astype(np.float32), hit_d.astype(np.float32), optimize=True)
+    counts = np.matmul(hit_s.transpose(1, 2, 0).astype(np.float32), hit_d.transpose(1, 0, 2).astype(np.float32))
     return counts > 0

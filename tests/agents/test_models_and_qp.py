@@ -49,6 +49,23 @@ def test_rollouts_equal_stepping_bit_for_bit(scenario: str) -> None:
         assert np.array_equal(model.rollout(x0, u, 40.0), np.array(stepped))
 
 
+def test_bicycle_linearization_through_the_buffer_equals_casadis_call() -> None:
+    """The buffered Jacobian map gives the bits of calling the casadi function with DMs."""
+    model = BicycleModel(unwrap(gym.make("gridmpc-highway-v0", scenario="random_curved_bicycle")))
+    rng = np.random.default_rng(5)
+    n = 12
+    for _ in range(50):
+        x = rng.normal([10.0, 25.0, 3.0, 0.0], [5.0, 5.0, 2.0, 0.05], (n + 1, 4))
+        u = rng.normal([0.0, 0.0], [2.0, 0.03], (n, 2))
+        s = float(rng.uniform(0.0, 400.0))
+        a, b, c = model.linearize(x, u, s)
+        f, jx, ju = model.f_jac.map(n)(x[:n].T, u.T, s)
+        a_dm = np.asarray(jx).reshape(4, n, 4).transpose(1, 0, 2)
+        b_dm = np.asarray(ju).reshape(4, n, 2).transpose(1, 0, 2)
+        c_dm = np.asarray(f).T - np.einsum("kij,kj->ki", a_dm, x[:n]) - np.einsum("kij,kj->ki", b_dm, u)
+        assert np.array_equal(a, a_dm) and np.array_equal(b, b_dm) and np.array_equal(c, c_dm)
+
+
 def test_bicycle_linearization_matches_finite_differences() -> None:
     base = unwrap(gym.make("gridmpc-highway-v0", scenario="thesis_curved_two_tv"))
     model = BicycleModel(base)
