@@ -86,9 +86,9 @@ class _Buffered:
         self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._res = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         for i, arg in enumerate(self._args):
-            self.buffer.set_arg(i, arg.data, arg.nbytes)
+            self.buffer.set_arg(i, memoryview(arg))  # type: ignore[call-arg, arg-type]  # stubs: (i, buf, size)
         for i, res in enumerate(self._res):
-            self.buffer.set_res(i, res.data, res.nbytes)
+            self.buffer.set_res(i, memoryview(res))  # type: ignore[call-arg, arg-type]
 
     def __call__(self, *args) -> list[np.ndarray]:
         for slot, value in zip(self._args, args, strict=True):
