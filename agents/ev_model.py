@@ -34,6 +34,7 @@ class PointMassModel:
         self.x_min = np.array([-np.inf, ego.speed_bounds[0], half, ego.lateral_speed_bounds[0]])
         self.x_max = np.array([np.inf, ego.speed_bounds[1], env.geometry.width - half, ego.lateral_speed_bounds[1]])
         self.length, self.width = ego.length, ego.width
+        self._half: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @staticmethod
     def state_from_obs(ego_obs: np.ndarray) -> np.ndarray:
@@ -63,7 +64,11 @@ class PointMassModel:
     def footprint_half(self, x: np.ndarray, pad: float) -> tuple[np.ndarray, np.ndarray]:
         """Half extents along s and d per state: the point mass keeps its axis-aligned box."""
         n = x.shape[0]
-        return np.full(n, self.length / 2), np.full(n, self.width / 2)
+        if n not in self._half:
+            self._half[n] = (np.full(n, self.length / 2), np.full(n, self.width / 2))
+            for half in self._half[n]:
+                half.setflags(write=False)
+        return self._half[n]
 
     def lateral_hold(self, x: np.ndarray, d_ref: float) -> float:
         """Lateral input a_d that steers toward d_ref (a PD on d and v_d)."""

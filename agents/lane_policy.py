@@ -46,7 +46,7 @@ class ReferenceLanePolicy:
         slots = np.flatnonzero(present)
         s = tvs[:, TV_COLUMN["s"]]
         v = tvs[:, TV_COLUMN["v_s"]]
-        lanes = np.array([self.lane_of(d) for d in tvs[:, TV_COLUMN["d"]]])
+        lanes = np.clip(np.floor(tvs[:, TV_COLUMN["d"]] / self.lane_width), 0, self.lanes - 1).astype(int)  # lane_of
         cfg = self.settings
         # Rule 2: in front of the passed TV, on its lane.
         if self.passing is not None:
