@@ -51,8 +51,9 @@ class Scene(NamedTuple):
     """One planning step's view, as the failsafe needs it."""
 
     grids: Callable[..., PlannerGrids]
-    """``grids(guess, offset, skip=None)``: grids and regions around an FMPC guess starting
-    ``offset`` steps from now (0 or 1), the TV rows ``skip`` left out of the worst case."""
+    """``grids(guess, offset, skip=None, smpc=False)``: grids and regions around an FMPC
+    guess starting ``offset`` steps from now (0 or 1), the TV rows ``skip`` left out of the
+    worst case; the SMPC's too only with ``smpc`` (the failsafe needs the FMPC's alone)."""
     obstacles: Callable[[PlannerGrids, int], Obstacles]
     """The terminal set's obstacles for those grids and offset."""
     s_now: float

@@ -157,7 +157,7 @@ class GridMPCAgent:
                 self.failsafe.store(initial.u)
         # The FMPC starts at x_1 (Fig. 3.16); its regions are built around its own guess.
         x1_guess = self.model.step(x0, smpc_guess[1][0])
-        grids = scene.grids(self.failsafe.rollout(x1_guess, 1), 1)
+        grids = scene.grids(self.failsafe.rollout(x1_guess, 1), 1, smpc=True)
         info.update(grid_ms=grids.grid_ms, hull_ms=grids.hull_ms)
         smpc = self._solve_smpc(x0, grids, d_ref, v_ref, smpc_guess, scene)
         own_lane = self._lane_centre(float(x0[2]))
@@ -205,9 +205,9 @@ class GridMPCAgent:
         """This step's grids and obstacles, as the failsafe asks for them."""
         v_now = float(self.model.speed(x0))
 
-        def grids(fmpc_guess, offset: int, skip: np.ndarray | None = None) -> PlannerGrids:
+        def grids(fmpc_guess, offset: int, skip: np.ndarray | None = None, smpc: bool = False) -> PlannerGrids:
             smpc_plan, fmpc_plan = _plan(self.model, smpc_guess[0][1:]), _plan(self.model, fmpc_guess[0][1:])
-            return self.pipeline.compute(tvs, smpc_plan, fmpc_plan, self.dt, offset, skip)
+            return self.pipeline.compute(tvs, smpc_plan, fmpc_plan, self.dt, offset, skip, smpc)
 
         def obstacles(step_grids: PlannerGrids, offset: int) -> Obstacles:
             return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers)

@@ -92,6 +92,7 @@ class GridPipeline:
         dt: float,
         fmpc_offset: int = 1,
         worst_case_skip: np.ndarray | None = None,
+        smpc: bool = True,
     ) -> PlannerGrids:
         """Grids and regions for one planner step.
 
@@ -104,6 +105,9 @@ class GridPipeline:
             worst_case_skip: mask over the ``tvs`` rows left out of the FMPC's worst-case
                 grid (their reachable boxes are still computed): the planner's in-lane
                 failsafe, which TVs behind it must not run into.
+            smpc: also the SMPC's POG, BOG and regions; without, their fields hold no steps
+                (a re-plan of the failsafe needs only the FMPC's). The strips still span
+                both plans, so the FMPC's grids and regions are the same either way.
         """
         t0 = time.perf_counter()
         rows = tvs[tvs[:, TV_COLUMN["presence"]] > 0]
@@ -129,8 +133,11 @@ class GridPipeline:
         n_s = self.n_smpc
         smpc_strips = strips._replace(col0=strips.col0[:n_s])
         fmpc_strips = strips._replace(col0=strips.col0[n_s:])
-        pog = probabilistic_grid(smpc_strips, _steps(prediction, 1, n_s), lengths, widths, self.settings.mode)
-        bog = binary_grid(pog, self.settings.p_threshold)
+        if smpc:
+            pog = probabilistic_grid(smpc_strips, _steps(prediction, 1, n_s), lengths, widths, self.settings.mode)
+            bog = binary_grid(pog, self.settings.p_threshold)
+        else:
+            pog, bog = np.zeros((0, strips.n_s, strips.n_d)), np.zeros((0, strips.n_s, strips.n_d), dtype=bool)
         held = np.ones(n_tv, dtype=bool)
         if worst_case_skip is not None:
             held = ~np.asarray(worst_case_skip, dtype=bool)[tvs[:, TV_COLUMN["presence"]] > 0]
@@ -138,19 +145,20 @@ class GridPipeline:
         turned_l, turned_w = self._turned(states, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
         worst = worst_case_grid(fmpc_strips, window, turned_l[held], turned_w[held])
         t1 = time.perf_counter()
+        first = 0 if smpc else n_s  # the steps (of both plans) that get regions
         regions = admissible_regions(
             np.concatenate([bog, worst]),
-            strips,
-            plans[:, 0],
-            plans[:, 1],
+            strips._replace(col0=strips.col0[first:]),
+            plans[first:, 0],
+            plans[first:, 1],
             self.ev_length,
             self.ev_width,
-            self._reach(plans, dt),
+            self._reach(plans[first:], dt),
             self.region_settings.rear_margin,
         )
         t2 = time.perf_counter()
-        smpc_regions = Regions(*(x[:n_s] for x in regions))
-        fmpc_regions = Regions(*(x[n_s:] for x in regions))
+        smpc_regions = Regions(*(x[: n_s - first] for x in regions))
+        fmpc_regions = Regions(*(x[n_s - first :] for x in regions))
         return PlannerGrids(
             prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions, boxes, rows,
             (t1 - t0) * 1e3, (t2 - t1) * 1e3,

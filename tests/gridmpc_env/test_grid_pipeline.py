@@ -43,3 +43,19 @@ def test_tv_beside_the_plan_bounds_the_regions() -> None:
     assert np.all(top[spans] <= 4.25 + 1e-9)
     # the worst case is larger than the BOG: the FMPC regions are never wider
     assert g.worst.sum() >= g.bog.sum()
+
+
+def test_fmpc_only_grids_equal_the_fmpc_half_of_the_full_ones() -> None:
+    """A re-plan computes only the FMPC's grids and regions: the same bits as in a full step
+    (the strips still span both plans), and no SMPC steps."""
+    tvs = np.zeros((8, 10))
+    tvs[0] = [1, 52.0, 24.0, 5.25, -0.3, 5.0, 2.0, 0.6, 0.4, 1.75]  # ahead on the left, may cut in
+    tvs[1] = [1, 30.0, 29.0, 1.75, 0.0, 4.5, 1.9, 1.0, 0.0, 1.75]  # behind in the EV's lane
+    for offset in (0, 1):
+        full = _pipeline().compute(tvs, _plan(1), _plan(1 + offset, v=22.0), DT, offset)
+        fmpc = _pipeline().compute(tvs, _plan(1), _plan(1 + offset, v=22.0), DT, offset, smpc=False)
+        for name in ("worst", "boxes", "tv_rows"):
+            assert np.array_equal(getattr(full, name), getattr(fmpc, name)), name
+        for got, want in zip(fmpc.fmpc_regions, full.fmpc_regions, strict=True):
+            assert np.array_equal(got, want)
+        assert fmpc.pog.shape[0] == fmpc.bog.shape[0] == len(fmpc.smpc_regions.valid) == 0
