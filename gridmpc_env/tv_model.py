@@ -11,6 +11,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.linalg import solve_discrete_are
 
 from gridmpc_env.config import LQRWeights, TVModelConfig
@@ -122,6 +123,24 @@ class TVDynamics:
         refs = np.full((n, 4), np.nan) if references is None else np.asarray(references, dtype=float)
         with_feedback = ~np.isnan(refs[:, 0])
         refs = np.where(with_feedback[:, None], refs, 0.0)
+        u_bias = np.zeros((n, 2)) if bias is None else np.asarray(bias, dtype=float)
+        return _rollout_kernel(self.a, self.b, self.k, self.u_min, self.u_max, self.v_min, self.v_max, self.dt,
+                               xi, int(horizon), refs, with_feedback, np.ascontiguousarray(u_bias))  # fmt: skip
+
+    def rollout_numpy(
+        self,
+        xi0: np.ndarray,
+        horizon: int,
+        references: np.ndarray | None = None,
+        bias: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """:meth:`rollout` batched in numpy: the compiled kernel's reference (they agree to
+        rounding: numpy's matrix products fuse multiply-adds where the kernel does not)."""
+        xi = np.array(xi0, dtype=float)
+        n = xi.shape[0]
+        refs = np.full((n, 4), np.nan) if references is None else np.asarray(references, dtype=float)
+        with_feedback = ~np.isnan(refs[:, 0])
+        refs = np.where(with_feedback[:, None], refs, 0.0)
         gain = self.k[None] * with_feedback[:, None, None]  # (B, 2, 4)
         u_bias = np.zeros((n, 2)) if bias is None else np.asarray(bias, dtype=float)
         out = np.empty((n, horizon + 1, 4))
@@ -149,3 +168,39 @@ class TVDynamics:
         """Exact state after holding u for dt (default: one sampling period), eq. 2.11."""
         a, b = double_integrator(self.dt if dt is None else dt)
         return a @ xi + b @ u
+
+
+@njit(cache=True)
+def _rollout_kernel(a, b, k, u_min, u_max, v_min, v_max, dt, xi0, horizon, refs, with_feedback, u_bias):
+    """TVDynamics.rollout, row by row: u = clip(K (xi - ref) + bias) within the input and
+    speed bounds, then xi+ = A xi + B u (eq. 2.11-2.12)."""
+    n = xi0.shape[0]
+    out = np.empty((n, horizon + 1, 4))
+    xi = xi0.copy()
+    u = np.empty(2)
+    nxt = np.empty(4)
+    for r in range(n):
+        out[r, 0] = xi[r]
+    for h in range(horizon):
+        for r in range(n):
+            for i in range(2):
+                v = xi[r, 1 + 2 * i]
+                low = max(u_min[i], (v_min[i] - v) / dt)
+                high = min(u_max[i], (v_max[i] - v) / dt)
+                feedback = 0.0
+                if with_feedback[r]:
+                    for j in range(4):
+                        feedback += k[i, j] * (xi[r, j] - refs[r, j])
+                u[i] = min(max(feedback + u_bias[r, i], min(low, high)), high)
+            for i in range(4):
+                free = 0.0
+                for j in range(4):
+                    free += a[i, j] * xi[r, j]
+                forced = 0.0
+                for j in range(2):
+                    forced += b[i, j] * u[j]
+                nxt[i] = free + forced
+            for i in range(4):
+                xi[r, i] = nxt[i]
+                out[r, h + 1, i] = nxt[i]
+    return out

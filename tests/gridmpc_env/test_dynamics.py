@@ -189,3 +189,26 @@ def test_env_copy_is_independent(make_env) -> None:
     clone = copy.deepcopy(unwrap(env))
     env.step(np.array([1.0, 0.0]))
     assert clone.ego.state[0] == pytest.approx(10.0)
+
+
+def test_compiled_tv_rollout_agrees_with_numpy_and_with_stepping() -> None:
+    """The compiled prediction rollout against its numpy form (to rounding) and against the
+    TV model stepped by hand with the clipped LQR input (eq. 2.11-2.12)."""
+    dyn = TVDynamics.from_config(TVModelConfig(), DT)
+    a, b = _ab(DT)
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = int(rng.integers(0, 9))
+        xi0 = rng.normal([200.0, 25.0, 5.0, 0.0], [100.0, 5.0, 2.0, 0.5], (n, 4))
+        refs = rng.normal([200.0, 27.0, 5.0, 0.0], [100.0, 5.0, 2.0, 0.1], (n, 4))
+        refs[rng.random(n) < 0.3] = np.nan  # bias only (a worst-case extreme)
+        bias = rng.normal(0.0, 2.0, (n, 2)) * (rng.random((n, 1)) < 0.5)
+        paths = dyn.rollout(xi0, 13, refs, bias)
+        np.testing.assert_allclose(paths, dyn.rollout_numpy(xi0, 13, refs, bias), rtol=0, atol=1e-9)
+        for r in range(n):
+            xi = xi0[r].copy()
+            for h in range(13):
+                feedback = dyn.k @ (xi - refs[r]) if not np.isnan(refs[r, 0]) else np.zeros(2)
+                low, high = dyn.input_bounds(xi)
+                xi = a @ xi + b @ np.clip(feedback + bias[r], low, high)
+                np.testing.assert_allclose(paths[r, h + 1], xi, rtol=0, atol=1e-9)
