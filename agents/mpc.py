@@ -163,7 +163,7 @@ class GridMPC:
                 break
         if fault:  # an injected timeout: the solve ran, its result missed the deadline
             return self._fail("injected solver timeout", start, iterations)
-        x = model.rollout(x0, u, s0)
+        x = x_bar  # the exact model's rollout of the last iterate's inputs u, made in the loop
         violation = self._violation(x, u, regions, bounds_x, bounds_u, terminal_rows)
         if violation:
             return self._fail(f"verification: {violation}", start, iterations, u, x + shift)

@@ -85,6 +85,8 @@ class MPCQP:
             polishing=settings.polish, warm_starting=True, verbose=False,
         )  # fmt: skip
         self._order = order
+        self._q = np.zeros(self.n_z)
+        self._start = np.zeros(self.n_z)
 
     # --- layout --------------------------------------------------------------------
     def xi(self, k: int) -> int:
@@ -201,16 +203,20 @@ class MPCQP:
         rows = np.zeros((0, 2)) if terminal_rows is None else np.asarray(terminal_rows, dtype=float).reshape(-1, 2)
         if len(rows) > TERMINAL_ROWS:
             raise ValueError(f"at most {TERMINAL_ROWS} terminal rows, got {len(rows)}")
-        padded = np.vstack([rows, np.tile([0.0, np.inf], (TERMINAL_ROWS - len(rows), 1))])  # unused: inactive
-        v[self.slot_tv] = padded[:, 0]
-        up[self.row_terminal : self.row_terminal + TERMINAL_ROWS] = padded[:, 1]
+        used = len(rows)  # the unused rows stay inactive: 0 s_N + ... <= inf
+        v[self.slot_tv[:used]], v[self.slot_tv[used:]] = rows[:, 0], 0.0
+        up[self.row_terminal : self.row_terminal + used] = rows[:, 1]
+        up[self.row_terminal + used : self.row_terminal + TERMINAL_ROWS] = np.inf
         if np.any(lo > up) or np.any(up == -np.inf) or np.any(lo == np.inf):  # an empty set: infeasible, no solve
             nan = np.full(self.n_z, np.nan)
             return QPResult(nan[: self.n_x].reshape(n, NX), nan[self.n_x :].reshape(n, NU), "empty bounds", False, 0)
-        q = -self.p_diag[: self.n_x] * x_ref.ravel()
-        self.solver.update(q=np.concatenate([q, np.zeros(self.n_u)]), l=lo, u=up, Ax=v[self._order])
+        q = self._q  # zero on the inputs
+        q[: self.n_x] = -self.p_diag[: self.n_x] * x_ref.ravel()
+        self.solver.update(q=q, l=lo, u=up, Ax=v[self._order])
         if guess is not None:
-            self.solver.warm_start(x=np.concatenate([guess[0].ravel(), guess[1].ravel()]))
+            start = self._start
+            start[: self.n_x], start[self.n_x :] = guess[0].ravel(), guess[1].ravel()
+            self.solver.warm_start(x=start)
         res = self.solver.solve(raise_error=False)  # a failed solve is a status, never an exception
         status = int(res.info.status_val)
         solved = status in _SOLVED and res.x is not None and np.all(np.isfinite(res.x))
