@@ -17,7 +17,7 @@ Thesis 4.3's compute-time analysis: ``--plot`` draws the box plot of planner tim
 against the number of TVs in range for both EV models.
 
 Usage: ``python scripts/bench_planner.py [--seeds 4] [--repeats 3] [--baseline REV]
-[--throughput 40] [--json out.json] [--plot out.png]``
+[--throughput 40] [--json out.json] [--markdown out.md] [--plot out.png]``
 """
 
 from __future__ import annotations
@@ -194,6 +194,45 @@ def print_table(model: str, rows: dict, base: dict | None) -> None:
           + (f"   baseline {base[most]['wall_ms_p50'] / base[least]['wall_ms_p50']:.2f}x" if base else ""))  # fmt: skip
 
 
+def markdown(report: dict) -> str:
+    """The README's planner-time table (and the throughput) from a report :func:`main` wrote."""
+    base = report.get("baseline")
+    head = "| EV | TVs | steps | wall p50 [ms] | wall p95 [ms] | CPU p50 [ms] | grid + regions p50 [ms] |"
+    rule = "|---|---|---|---|---|---|---|"
+    if base:
+        head += f" `{base}` wall p50 [ms] | speed-up p50 |"
+        rule += "---|---|"
+    lines = [head, rule]
+    for model, entry in report["models"].items():
+        rows, old = entry["current"], entry.get("baseline")
+        for count, r in rows.items():
+            line = (f"| {model.replace('_', ' ')} | {count} | {int(r['steps'])} | {r['wall_ms_p50']:.2f} | "
+                    f"{r['wall_ms_p95']:.2f} | {r['cpu_ms_p50']:.2f} | {r['grid_ms_p50']:.2f} |")  # fmt: skip
+            if old:
+                line += f" {old[count]['wall_ms_p50']:.2f} | {old[count]['wall_ms_p50'] / r['wall_ms_p50']:.2f}x |"
+            lines.append(line)
+    lines.append("")
+    for model, entry in report["models"].items():
+        rows = entry["current"]
+        most, least = max(rows, key=int), min(rows, key=int)
+        scale = rows[most]["wall_ms_p50"] / rows[least]["wall_ms_p50"]
+        text = f"- {model.replace('_', ' ')}: {most} TVs take {scale:.2f}x the {least}-TV time (wall p50)"
+        if entry.get("baseline"):
+            old = entry["baseline"]
+            text += f"; `{base}`: {old[most]['wall_ms_p50'] / old[least]['wall_ms_p50']:.2f}x"
+            agree = entry["agreement"]
+            text += (f". Against `{base}` the actions differ by at most {agree['max_action_diff']:.1e} and the "
+                     f"feasibility of {agree['feasibility_differences']} of {agree['steps']} steps")  # fmt: skip
+        lines.append(text + ".")
+    rates = report.get("throughput_episodes_per_min")
+    if rates:
+        text = f"- `safety` family, SMPC + FMPC, 2 workers: {rates['current']:.0f} episodes per minute"
+        if "baseline" in rates:
+            text += f" (`{base}`: {rates['baseline']:.0f}, {rates['current'] / rates['baseline']:.2f}x)"
+        lines.append(text + ".")
+    return "\n".join(lines) + "\n"
+
+
 def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
     """Planner time per step against TVs in range, one panel per EV model (thesis Fig. 4.13 style)."""
     import matplotlib
@@ -231,6 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--throughput", type=int, default=0, help="also time N safety-family episodes (0: skip)")
     parser.add_argument("--json")
     parser.add_argument("--plot", help="PNG of the box plot: planner ms per step against TVs in range")
+    parser.add_argument("--markdown", help="write the Markdown table of the figures here")
     args = parser.parse_args(argv)
     counts = tuple(int(c) for c in args.counts.split(","))
     report: dict = {"seeds": args.seeds, "repeats": args.repeats, "baseline": args.baseline, "models": {}}
@@ -275,11 +315,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.plot:
         box_plot(samples, args.plot)
         print(f"box plot: {args.plot}")
-    if args.json:
-        sys.path.insert(0, str(ROOT))
-        from agents.atomic import write_text_atomic
+    sys.path.insert(0, str(ROOT))
+    from agents.atomic import write_text_atomic
 
+    report = json.loads(json.dumps(report))  # TV counts as strings, as a reader of the JSON sees them
+    if args.json:
         write_text_atomic(Path(args.json), json.dumps(report, indent=2))
+    if args.markdown:
+        write_text_atomic(Path(args.markdown), markdown(report))
     return 0
 
 

@@ -44,9 +44,12 @@ def test_planner_bench_against_a_baseline_revision(tmp_path: Path) -> None:
     """--baseline HEAD checks HEAD out beside the working tree; where the planner code is
     unchanged the decisions agree exactly."""
     bench = _script("bench_planner")
-    argv = ["--seeds", "1", "--repeats", "1", "--counts", "2", "--baseline", "HEAD", "--json", str(tmp_path / "t.json")]
+    argv = ["--seeds", "1", "--repeats", "1", "--counts", "2", "--baseline", "HEAD", "--json", str(tmp_path / "t.json"),
+            "--markdown", str(tmp_path / "t.md")]  # fmt: skip
     assert bench.main(argv) == 0
     report = json.loads((tmp_path / "t.json").read_text())
+    table = (tmp_path / "t.md").read_text()
+    assert "| point mass | 2 |" in table and "speed-up p50" in table and "`HEAD`" in table
     agreement = report["models"]["point_mass"]["agreement"]
     assert agreement["steps"] > 0 and agreement["feasibility_differences"] == 0
     assert "baseline" in report["models"]["bicycle"]
