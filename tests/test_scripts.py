@@ -40,6 +40,7 @@ def test_planner_time_box_plot(tmp_path: Path) -> None:
     assert set(rows) == {"1", "4"} and 0 < rows["1"]["grid_ms_p50"] < rows["1"]["wall_ms_p50"]
 
 
+@pytest.mark.skipif(not (ROOT / ".git").exists(), reason="--baseline checks a revision out of the git repository")
 def test_planner_bench_against_a_baseline_revision(tmp_path: Path) -> None:
     """--baseline HEAD checks HEAD out beside the working tree; where the planner code is
     unchanged the decisions agree exactly."""
