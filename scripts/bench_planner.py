@@ -50,14 +50,15 @@ def traffic(count: int, model: str) -> dict:
     }  # fmt: skip
 
 
-def drive(model: str, count: int, seed: int) -> dict[str, list]:
+def drive(model: str, count: int, seed: int, scenario: str | None = None) -> dict[str, list]:
     """One episode of SMPC + FMPC: per step the wall and thread CPU time of ``predict``, the
-    grid and region time, the TVs in the detection range and the action."""
+    grid and region time, the TVs in the detection range and the action. Random traffic
+    with ``count`` TVs around the ``model`` EV, or the preset ``scenario`` as it is."""
     from agents import make_agent
     from gridmpc_env.env import unwrap
     from gridmpc_env.registration import make_env
 
-    env = make_env("random_two_lane", traffic(count, model))
+    env = make_env("random_two_lane", traffic(count, model)) if scenario is None else make_env(scenario)
     agent = make_agent("smpc_fmpc", env)
     obs, info = env.reset(seed=seed)
     agent.reset(seed=seed)
@@ -91,9 +92,9 @@ class Revision:
         self.process = subprocess.Popen([sys.executable, "-c", code], env=env, cwd=tree or ROOT, text=True,
                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE)  # fmt: skip
 
-    def drive(self, model: str, count: int, seed: int) -> dict[str, list]:
+    def drive(self, model: str, count: int, seed: int, scenario: str | None = None) -> dict[str, list]:
         assert self.process.stdin and self.process.stdout
-        self.process.stdin.write(json.dumps([model, count, seed]) + "\n")
+        self.process.stdin.write(json.dumps([model, count, seed, scenario]) + "\n")
         self.process.stdin.flush()
         reply = self.process.stdout.readline()
         if not reply:
@@ -111,8 +112,8 @@ def serve() -> None:
     out = sys.stdout
     sys.stdout = sys.stderr  # anything the code under test prints stays out of the replies
     for line in sys.stdin:
-        model, count, seed = json.loads(line)
-        out.write(json.dumps(drive(model, count, seed)) + "\n")
+        model, count, seed, scenario = json.loads(line)
+        out.write(json.dumps(drive(model, count, seed, scenario)) + "\n")
         out.flush()
 
 
@@ -137,6 +138,54 @@ def measure(revisions: dict[str, Revision], model: str, seeds: int, repeats: int
                 episodes[name].append({"count": count, "seed": seed, **best, "in_range": done[0]["in_range"],
                                        "action": done[0]["action"], "feasible": done[0]["feasible"]})  # fmt: skip
     return {name: {"model": model, "episodes": eps} for name, eps in episodes.items()}
+
+
+PRESETS = ("thesis_linear_lk", "thesis_bicycle_lc", "thesis_curved_two_tv")
+"""The thesis' scenarios, on which a change of speed must keep the applied actions (to 1e-6)."""
+HARD_FAMILIES = ("cut_in", "braking", "jam_tail", "dense", "mixed")
+DECISION_COUNTS = ("collision", "collision_at_fault", "monitor_violations", "emergency_steps", "uncertified_steps",
+                   "failsafe_rate", "smpc_feasible_rate", "fmpc_feasible_rate")  # fmt: skip
+"""Per-episode counts (and rates of counts) that a change of speed must keep."""
+
+
+def preset_agreement(revisions: dict[str, Revision]) -> dict[str, float]:
+    """Largest difference of the applied (normalized) actions on each thesis preset."""
+    out = {}
+    for name in PRESETS:
+        current, base = (revisions[r].drive("", 0, 0, name)["action"] for r in ("current", "baseline"))
+        steps = min(len(current), len(base))
+        diff = np.abs(np.array(current[:steps]) - np.array(base[:steps])).max(initial=0.0)
+        out[name] = float(diff) if len(current) == len(base) else float("inf")
+    return out
+
+
+def decisions(episodes: int, tree: Path) -> dict:
+    """The hard families (both TV bound sets and behaviours, ``episodes`` dev seeds from
+    900100 each) with SMPC + FMPC through the benchmark CLI, at this tree and at ``tree``:
+    the episodes whose :data:`DECISION_COUNTS` differ."""
+    import csv
+
+    scenarios = ",".join(f"family:{f}:tv_bounds={b}" for b in ("thesis", "realistic") for f in HARD_FAMILIES)
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, where in (("current", None), ("baseline", tree)):
+            env = dict(os.environ, OMP_NUM_THREADS="1")
+            env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(where or ROOT), env.get("PYTHONPATH", "")]))
+            out = Path(tmp) / name
+            command = [sys.executable, "-m", "agents.benchmark", "--scenarios", scenarios, "--agents", "smpc_fmpc",
+                       "--episodes", str(episodes), "--seed", "900100", "--workers", "2", "--no-plots",
+                       "--out", str(out)]  # fmt: skip
+            subprocess.run(command, env=env, cwd=where or ROOT, check=True, stdout=subprocess.DEVNULL)
+            with open(out / "episodes.csv", newline="") as f:
+                rows[name] = {(r["scenario"], r["seed"]): r for r in csv.DictReader(f)}
+    differing = [
+        {"scenario": key[0], "seed": key[1],
+         **{c: (rows["current"][key][c], rows["baseline"][key][c]) for c in DECISION_COUNTS
+            if rows["current"][key][c] != rows["baseline"].get(key, {}).get(c)}}
+        for key in rows["current"]
+        if any(rows["current"][key][c] != rows["baseline"].get(key, {}).get(c) for c in DECISION_COUNTS)
+    ]  # fmt: skip
+    return {"episodes": len(rows["current"]), "differing": differing}
 
 
 def summary(measured: dict) -> dict[int, dict[str, float]]:
@@ -220,10 +269,23 @@ def markdown(report: dict) -> str:
         if entry.get("baseline"):
             old = entry["baseline"]
             text += f"; `{base}`: {old[most]['wall_ms_p50'] / old[least]['wall_ms_p50']:.2f}x"
+        if most == least:
+            text = f"- {model.replace('_', ' ')}"
+        if entry.get("baseline"):
             agree = entry["agreement"]
             text += (f". Against `{base}` the actions differ by at most {agree['max_action_diff']:.1e} and the "
                      f"feasibility of {agree['feasibility_differences']} of {agree['steps']} steps")  # fmt: skip
         lines.append(text + ".")
+    presets = report.get("presets_max_action_diff")
+    if presets:
+        worst = max(presets.values())
+        lines.append(f"- Thesis presets ({', '.join(presets)}): the applied actions differ from `{base}`'s by at "
+                     f"most {worst:.1e}.")  # fmt: skip
+    found = report.get("decisions")
+    if found:
+        lines.append(f"- Hard families (5 families x 2 TV bound sets x 2 behaviours, dev seeds): "
+                     f"{len(found['differing'])} of {found['episodes']} episodes differ from `{base}` in a count "
+                     f"({', '.join(DECISION_COUNTS)}).")  # fmt: skip
     rates = report.get("throughput_episodes_per_min")
     if rates:
         text = f"- `safety` family, SMPC + FMPC, 2 workers: {rates['current']:.0f} episodes per minute"
@@ -261,6 +323,45 @@ def box_plot(samples: dict[str, dict[int, list[float]]], path: str) -> None:
     plt.close(fig)
 
 
+def run(args: argparse.Namespace, tree: Path | None) -> tuple[dict, dict[str, dict[int, list[float]]]]:
+    """Every measurement ``args`` asks for, of this tree (and of the baseline ``tree``)."""
+    counts = tuple(int(c) for c in args.counts.split(","))
+    report: dict = {"seeds": args.seeds, "repeats": args.repeats, "baseline": args.baseline, "models": {}}
+    samples: dict[str, dict[int, list[float]]] = {}
+    revisions = {"current": Revision(None)} | ({"baseline": Revision(tree)} if tree else {})
+    for model in MODELS:
+        measured = measure(revisions, model, args.seeds, args.repeats, counts)
+        current, base = measured["current"], measured.get("baseline")
+        entry: dict = {"current": summary(current)}
+        if base:
+            entry["baseline"], entry["agreement"] = summary(base), agreement(current, base)
+        print_table(model, entry["current"], entry.get("baseline"))
+        if base:
+            print("decisions against the baseline:", entry["agreement"])
+        report["models"][model] = entry
+        in_range: dict[int, list[float]] = defaultdict(list)
+        for e in current["episodes"]:
+            for n, ms in zip(e["in_range"], e["wall_ms"], strict=True):
+                in_range[n].append(ms)
+        samples[model] = dict(in_range)
+    if tree:
+        report["presets_max_action_diff"] = preset_agreement(revisions)
+        print("\nthesis presets, largest action difference:", report["presets_max_action_diff"])
+    for revision in revisions.values():
+        revision.close()
+    if tree and args.decisions:
+        report["decisions"] = found = decisions(args.decisions, tree)
+        print(f"hard families: {len(found['differing'])} of {found['episodes']} episodes differ in a count",
+              *found["differing"], sep="\n  ")  # fmt: skip
+    if args.throughput:
+        rates = {"current": throughput(args.throughput, None)}
+        if tree:
+            rates["baseline"] = throughput(args.throughput, tree)
+        report["throughput_episodes_per_min"] = rates
+        print("\nsafety family, 2 workers, episodes per minute:", {k: round(v, 1) for k, v in rates.items()})
+    return report, samples
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=4, help="episodes per TV count (default 4)")
@@ -268,47 +369,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--counts", default=",".join(map(str, COUNTS)), help="TV counts (1,2,4,8)")
     parser.add_argument("--baseline", help="git revision to measure beside the working tree")
     parser.add_argument("--throughput", type=int, default=0, help="also time N safety-family episodes (0: skip)")
+    parser.add_argument("--decisions", type=int, default=0,
+                        help="with --baseline: N dev episodes per hard scenario, counts compared")  # fmt: skip
     parser.add_argument("--json")
     parser.add_argument("--plot", help="PNG of the box plot: planner ms per step against TVs in range")
     parser.add_argument("--markdown", help="write the Markdown table of the figures here")
     args = parser.parse_args(argv)
-    counts = tuple(int(c) for c in args.counts.split(","))
-    report: dict = {"seeds": args.seeds, "repeats": args.repeats, "baseline": args.baseline, "models": {}}
     with tempfile.TemporaryDirectory() as tmp:
-        tree = None
-        if args.baseline:
-            tree = Path(tmp) / "baseline"
+        tree = Path(tmp) / "baseline" if args.baseline else None
+        if tree:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--quiet", str(tree), args.baseline],
                            check=True)  # fmt: skip
         try:
-            samples: dict[str, dict[int, list[float]]] = {}
-            revisions = {"current": Revision(None)} | ({"baseline": Revision(tree)} if tree else {})
-            for model in MODELS:
-                measured = measure(revisions, model, args.seeds, args.repeats, counts)
-                current, base = measured["current"], measured.get("baseline")
-                rows = summary(current)
-                entry: dict = {"current": rows}
-                if base:
-                    entry["baseline"] = summary(base)
-                    entry["agreement"] = agreement(current, base)
-                print_table(model, rows, entry.get("baseline"))
-                if base:
-                    print("decisions against the baseline:", entry["agreement"])
-                report["models"][model] = entry
-                in_range: dict[int, list[float]] = defaultdict(list)
-                for e in current["episodes"]:
-                    for n, ms in zip(e["in_range"], e["wall_ms"], strict=True):
-                        in_range[n].append(ms)
-                samples[model] = dict(in_range)
-            for revision in revisions.values():
-                revision.close()
-            if args.throughput:
-                rates = {"current": throughput(args.throughput, None)}
-                if tree:
-                    rates["baseline"] = throughput(args.throughput, tree)
-                report["throughput_episodes_per_min"] = rates
-                print("\nsafety family, 2 workers, episodes per minute:",
-                      {k: round(v, 1) for k, v in rates.items()})  # fmt: skip
+            report, samples = run(args, tree)
         finally:
             if tree:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
