@@ -53,6 +53,7 @@ import numpy as np
 from gridmpc_env.ev_models import bicycle_step, point_mass_step, speed_limited_accel
 from gridmpc_env.safety import reach
 from gridmpc_env.safety.contact import STOPPED_SPEED, spans_lanes
+from gridmpc_env.safety.fallback_path import fallback_path
 from gridmpc_env.vehicles import SLOW_SPEED
 
 MAX_TIME = 60.0
@@ -153,6 +154,21 @@ class SafetyMonitor:
 
     # --- the EV ----------------------------------------------------------------------------
     def rollout(self, fallback: Fallback) -> EVPath:
+        """The EV's body along ``fallback`` with the env's own dynamics, until it stops: the
+        compiled :func:`fallback_path` of :meth:`rollout_reference`'s loop."""
+        cfg = self.env.config
+        ego_cfg, geometry = cfg.ego, self.geometry
+        states = fallback_path(
+            np.array(self.env.ego.state, dtype=float), np.asarray(fallback.inputs, dtype=float).reshape(-1, 2),
+            float(fallback.brake), ego_cfg.model == "bicycle", float(cfg.dt), float(self.dt_sub), int(self.substeps),
+            MAX_TIME, STOPPED_SPEED, np.array(ego_cfg.speed_bounds, dtype=float),
+            np.array(ego_cfg.lateral_accel, dtype=float), np.array(ego_cfg.steering, dtype=float),
+            float(ego_cfg.length), float(geometry.kappa), float(geometry.curve_start), float(geometry.lane_width),
+            int(geometry.lanes), np.array(HOLD_LANE_GAINS), np.array(HOLD_LANE_TIMES),
+        )  # fmt: skip
+        return self._bodies(states)
+
+    def rollout_reference(self, fallback: Fallback) -> EVPath:
         """The EV's body along ``fallback`` with the env's own dynamics, until it stops."""
         ego_cfg = self.env.config.ego
         x = np.array(self.env.ego.state, dtype=float)
