@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from gridmpc_env.env import GridMPCHighwayEnv
-from gridmpc_env.tv_model import double_integrator
+from gridmpc_env.tv_model import double_integrator, linear_step
 
 
 class PointMassModel:
@@ -110,14 +110,7 @@ def _linear_rollout(a: np.ndarray, b: np.ndarray, x0: np.ndarray, u: np.ndarray)
     out = np.empty((n + 1, 4))
     out[0] = x0
     for k in range(n):
-        for i in range(4):
-            free = 0.0
-            for j in range(4):
-                free += a[i, j] * out[k, j]
-            forced = 0.0
-            for j in range(2):
-                forced += b[i, j] * u[k, j]
-            out[k + 1, i] = free + forced
+        linear_step(a, b, out[k], u[k], out[k + 1])
     return out
 
 

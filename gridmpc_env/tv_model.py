@@ -118,14 +118,9 @@ class TVDynamics:
         :meth:`input_bounds`; a row without a reference (NaN) applies only its bias, e.g.
         u_max for a worst-case trajectory. One loop over the horizon serves the whole batch.
         """
-        xi = np.array(xi0, dtype=float)
-        n = xi.shape[0]
-        refs = np.full((n, 4), np.nan) if references is None else np.asarray(references, dtype=float)
-        with_feedback = ~np.isnan(refs[:, 0])
-        refs = np.where(with_feedback[:, None], refs, 0.0)
-        u_bias = np.zeros((n, 2)) if bias is None else np.asarray(bias, dtype=float)
+        xi, refs, with_feedback, u_bias = _rollout_inputs(xi0, references, bias)
         return _rollout_kernel(self.a, self.b, self.k, self.u_min, self.u_max, self.v_min, self.v_max, self.dt,
-                               xi, int(horizon), refs, with_feedback, np.ascontiguousarray(u_bias))  # fmt: skip
+                               xi, int(horizon), refs, with_feedback, u_bias)  # fmt: skip
 
     def rollout_numpy(
         self,
@@ -136,13 +131,9 @@ class TVDynamics:
     ) -> np.ndarray:
         """:meth:`rollout` batched in numpy: the compiled kernel's reference (they agree to
         rounding: numpy's matrix products fuse multiply-adds where the kernel does not)."""
-        xi = np.array(xi0, dtype=float)
+        xi, refs, with_feedback, u_bias = _rollout_inputs(xi0, references, bias)
         n = xi.shape[0]
-        refs = np.full((n, 4), np.nan) if references is None else np.asarray(references, dtype=float)
-        with_feedback = ~np.isnan(refs[:, 0])
-        refs = np.where(with_feedback[:, None], refs, 0.0)
         gain = self.k[None] * with_feedback[:, None, None]  # (B, 2, 4)
-        u_bias = np.zeros((n, 2)) if bias is None else np.asarray(bias, dtype=float)
         out = np.empty((n, horizon + 1, 4))
         out[:, 0] = xi
         at, bt = self.a.T, self.b.T
@@ -170,6 +161,31 @@ class TVDynamics:
         return a @ xi + b @ u
 
 
+def _rollout_inputs(xi0, references, bias) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Start states, references (0 where a row has none), which rows have feedback, biases."""
+    xi = np.array(xi0, dtype=float)
+    n = xi.shape[0]
+    refs = np.full((n, 4), np.nan) if references is None else np.asarray(references, dtype=float)
+    with_feedback = ~np.isnan(refs[:, 0])
+    refs = np.where(with_feedback[:, None], refs, 0.0)
+    u_bias = np.zeros((n, 2)) if bias is None else np.ascontiguousarray(bias, dtype=float)
+    return xi, refs, with_feedback, u_bias
+
+
+@njit(cache=True)
+def linear_step(a: np.ndarray, b: np.ndarray, x: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+    """out = A x + B u (eq. 2.11), each sum in index order, as numpy's ``A @ x + B @ u`` of
+    one state computes it (the planner's point-mass model relies on the same bits)."""
+    for i in range(a.shape[0]):
+        free = 0.0
+        for j in range(a.shape[1]):
+            free += a[i, j] * x[j]
+        forced = 0.0
+        for j in range(b.shape[1]):
+            forced += b[i, j] * u[j]
+        out[i] = free + forced
+
+
 @njit(cache=True)
 def _rollout_kernel(a, b, k, u_min, u_max, v_min, v_max, dt, xi0, horizon, refs, with_feedback, u_bias):
     """TVDynamics.rollout, row by row: u = clip(K (xi - ref) + bias) within the input and
@@ -192,14 +208,7 @@ def _rollout_kernel(a, b, k, u_min, u_max, v_min, v_max, dt, xi0, horizon, refs,
                     for j in range(4):
                         feedback += k[i, j] * (xi[r, j] - refs[r, j])
                 u[i] = min(max(feedback + u_bias[r, i], min(low, high)), high)
-            for i in range(4):
-                free = 0.0
-                for j in range(4):
-                    free += a[i, j] * xi[r, j]
-                forced = 0.0
-                for j in range(2):
-                    forced += b[i, j] * u[j]
-                nxt[i] = free + forced
+            linear_step(a, b, xi[r], u, nxt)
             for i in range(4):
                 xi[r, i] = nxt[i]
                 out[r, h + 1, i] = nxt[i]
