@@ -27,6 +27,7 @@ At the first step an FMPC from x_0 provides the initial failsafe (Assumptions 3 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import Any, Literal
 
@@ -209,8 +210,14 @@ class GridMPCAgent:
             smpc_plan, fmpc_plan = _plan(self.model, smpc_guess[0][1:]), _plan(self.model, fmpc_guess[0][1:])
             return self.pipeline.compute(tvs, smpc_plan, fmpc_plan, self.dt, offset, skip, smpc)
 
+        @functools.cache
+        def lateral() -> np.ndarray:  # the same for every obstacle set of this step
+            return self.terminal_sets.lateral_reach(tvs, self.terminal_sets.stop_window(v_now))
+
         def obstacles(step_grids: PlannerGrids, offset: int) -> Obstacles:
-            return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers)
+            any_lane_change = self.env.config.tv_model.lane_changes == "any"
+            return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers,
+                                                lateral() if any_lane_change else None)  # fmt: skip
 
         return Scene(grids, obstacles, float(x0[0]), tvs)
 

@@ -84,34 +84,39 @@ class TerminalSets:
         noise = np.array(env.config.tv_model.observation_noise_bound)
         self.noise_s, self.noise_d, self.noise_vd = float(noise[0]), float(noise[2]), float(noise[3])
         """The worst measurement error of a TV's s, d and v_d [m, m, m/s]."""
+        lanes = self.geometry.lanes
+        self._phantoms = np.zeros((lanes, len(TV_FEATURES)))
+        """One stopped phantom per lane (its s set per step): in the lane's centre, a car's
+        width (at most the lane's), ``phantom_length`` long, keeping its lane."""
+        self._phantoms[:, TV_COLUMN["presence"]] = 1.0
+        self._phantoms[:, TV_COLUMN["d"]] = [self.geometry.lane_centre(k) for k in range(lanes)]
+        self._phantoms[:, TV_COLUMN["length"]] = settings.phantom_length
+        self._phantoms[:, TV_COLUMN["width"]] = min(self.ego_width, self.geometry.lane_width)
+        self._phantoms[:, TV_COLUMN["p_lk"]] = 1.0
 
     # --- the obstacles -----------------------------------------------------------------------
     def obstacles(self, tvs: np.ndarray, grids: PlannerGrids, offset: int, s_now: float, v_now: float,
-                  overtakers: np.ndarray | None = None) -> Obstacles:  # fmt: skip
+                  overtakers: np.ndarray | None = None, lateral: np.ndarray | None = None) -> Obstacles:  # fmt: skip
         """The observed TVs with their worst-case positions at the set's step (from ``grids``
         for an FMPC starting ``offset`` steps from now), and a stopped phantom just beyond the
-        detection range in every lane (its rear where an unseen car's may be)."""
+        detection range in every lane (its rear where an unseen car's may be).
+
+        ``lateral``: the TVs' :meth:`lateral_reach` over :meth:`stop_window` if the caller
+        has it already (it depends on the observation alone, not on the grids)."""
         rows = [tvs]
         ends = [s_end(grids, tvs, offset)]
         if self.settings.phantoms and self.env.config.observation.beyond_range == "unknown":
-            length = self.settings.phantom_length
-            lanes = self.geometry.lanes
-            phantom = np.zeros((lanes, len(TV_FEATURES)), dtype=tvs.dtype)
             # A car counts as seen by its measured centre: an unseen one's true centre may be
             # this close (the measurement error), and its rear half its length closer.
             centre = s_now + self.range_front - self.noise_s
-            phantom[:, TV_COLUMN["presence"]] = 1.0
+            phantom = self._phantoms.astype(tvs.dtype)
             phantom[:, TV_COLUMN["s"]] = centre
-            phantom[:, TV_COLUMN["d"]] = [self.geometry.lane_centre(k) for k in range(lanes)]
-            phantom[:, TV_COLUMN["length"]] = length
-            phantom[:, TV_COLUMN["width"]] = min(self.ego_width, self.geometry.lane_width)
-            phantom[:, TV_COLUMN["p_lk"]] = 1.0
             rows.append(phantom)
-            ends.append(np.full((lanes, 2), centre))
+            ends.append(np.full((len(phantom), 2), centre))
         all_rows = np.concatenate(rows)
         reach = np.repeat(all_rows[:, TV_COLUMN["d"], None].astype(float), 2, axis=1)  # a phantom stays put
         if self.env.config.tv_model.lane_changes == "any":
-            reach[: len(tvs)] = self.lateral_reach(tvs, self.stop_window(v_now))
+            reach[: len(tvs)] = self.lateral_reach(tvs, self.stop_window(v_now)) if lateral is None else lateral
         else:
             reach[: len(tvs)] = announced_reach(grids, tvs)
         marked = np.zeros(len(all_rows), dtype=bool)
