@@ -15,6 +15,7 @@ import time
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from agents.ev_model import BicycleModel, PointMassModel
 from agents.qp import MPCQP
@@ -205,31 +206,56 @@ class GridMPC:
 
     def _violation(self, x, u, regions: Regions, bounds_x, bounds_u, terminal_rows=None) -> str:
         """What the exact trajectory violates beyond the tolerance ('' if nothing)."""
-        tol = self.settings.constraint_tolerance
         states = x[1:]
-        if terminal_rows is not None and len(terminal_rows):
-            excess = states[-1, 0] + terminal_rows[:, 0] * states[-1, 1] - terminal_rows[:, 1]
-            if np.max(excess) > tol:
-                return "terminal set: too close behind a TV or phantom to stop"
-        if np.any(states < bounds_x[0] - tol) or np.any(states > bounds_x[1] + tol):
-            k = int(np.argmax(np.any((states < bounds_x[0] - tol) | (states > bounds_x[1] + tol), axis=1)))
-            return f"state bounds at step {k + 1}"
-        if np.any(u < bounds_u[0] - tol) or np.any(u > bounds_u[1] + tol):
-            return "input bounds"
         half_s, half_d = self.model.footprint_half(states, 0.0)  # the real footprint
-        lhs = (
-            regions.a[..., 0] * states[:, None, 0]
-            + regions.a[..., 1] * states[:, None, 2]
-            + np.abs(regions.a[..., 0]) * half_s[:, None]
-            + np.abs(regions.a[..., 1]) * half_d[:, None]
-        )
-        outside = np.any(lhs > regions.b + tol, axis=1)
-        if outside.any():
-            return f"footprint leaves the region at step {int(np.argmax(outside)) + 1}"
-        return ""
+        rows = np.zeros((0, 2)) if terminal_rows is None else np.asarray(terminal_rows, dtype=float).reshape(-1, 2)
+        kind, step = _violation_kernel(
+            np.ascontiguousarray(states), np.ascontiguousarray(u, dtype=float), regions.a, regions.b,
+            bounds_x[0], bounds_x[1], bounds_u[0], bounds_u[1], np.asarray(half_s, dtype=float),
+            np.asarray(half_d, dtype=float), rows, float(self.settings.constraint_tolerance),
+        )  # fmt: skip
+        return _VIOLATIONS[kind].format(step=step + 1)
 
     def _fail(self, reason: str, start: float, iterations: int, u=None, x=None) -> MPCSolution:
         n = self.n
         u = np.full((n, 2), np.nan) if u is None else u
         x = np.full((n + 1, 4), np.nan) if x is None else x
         return MPCSolution(False, u, x, reason, (time.perf_counter() - start) * 1e3, iterations)
+
+
+_VIOLATIONS = (
+    "",
+    "terminal set: too close behind a TV or phantom to stop",
+    "state bounds at step {step}",
+    "input bounds",
+    "footprint leaves the region at step {step}",
+)
+"""What :func:`_violation_kernel`'s codes mean."""
+
+
+@njit(cache=True)
+def _violation_kernel(states, u, a, b, x_lo, x_hi, u_lo, u_hi, half_s, half_d, rows, tol):
+    """(code in :data:`_VIOLATIONS`, step) of the first constraint the exact trajectory
+    violates by more than ``tol``: the terminal rows s_N + c v_N <= b, the state bounds, the
+    input bounds, then every region a . [s, d] + |a| . half extents <= b (the real
+    footprint inside it). Compiled: a plain loop over the 12 steps instead of some twenty
+    numpy calls, the same comparisons."""
+    n = states.shape[0]
+    for j in range(rows.shape[0]):
+        if states[n - 1, 0] + rows[j, 0] * states[n - 1, 1] - rows[j, 1] > tol:
+            return 1, n - 1
+    for k in range(n):
+        for i in range(states.shape[1]):
+            if states[k, i] < x_lo[k, i] - tol or states[k, i] > x_hi[k, i] + tol:
+                return 2, k
+    for k in range(u.shape[0]):
+        for i in range(u.shape[1]):
+            if u[k, i] < u_lo[k, i] - tol or u[k, i] > u_hi[k, i] + tol:
+                return 3, k
+    for k in range(n):
+        for r in range(a.shape[1]):
+            lhs = a[k, r, 0] * states[k, 0] + a[k, r, 1] * states[k, 2]
+            lhs = lhs + abs(a[k, r, 0]) * half_s[k] + abs(a[k, r, 1]) * half_d[k]
+            if lhs > b[k, r] + tol:
+                return 4, k
+    return 0, 0

@@ -147,3 +147,43 @@ def test_contradictory_bounds_are_infeasible_without_a_solve() -> None:
         (lower, upper), (np.full((n, 2), -1.0), np.full((n, 2), 1.0)), np.zeros((n, 4, 2)), np.ones((n, 4)),
     )  # fmt: skip
     assert not res.solved and res.status == "empty bounds"
+
+
+def _violation_numpy(states, u, a, b, bounds_x, bounds_u, half_s, half_d, rows, tol) -> tuple[int, int]:
+    """The verification as numpy states it (the code before the compiled kernel)."""
+    if len(rows) and np.max(states[-1, 0] + rows[:, 0] * states[-1, 1] - rows[:, 1]) > tol:
+        return 1, len(states) - 1
+    bad = (states < bounds_x[0] - tol) | (states > bounds_x[1] + tol)
+    if bad.any():
+        return 2, int(np.argmax(bad.any(axis=1)))
+    if np.any(u < bounds_u[0] - tol) or np.any(u > bounds_u[1] + tol):
+        return 3, int(np.argmax(((u < bounds_u[0] - tol) | (u > bounds_u[1] + tol)).any(axis=1)))
+    lhs = a[..., 0] * states[:, None, 0] + a[..., 1] * states[:, None, 2]
+    lhs = lhs + np.abs(a[..., 0]) * half_s[:, None] + np.abs(a[..., 1]) * half_d[:, None]
+    outside = np.any(lhs > b + tol, axis=1)
+    return (4, int(np.argmax(outside))) if outside.any() else (0, 0)
+
+
+def test_compiled_verification_equals_numpy_on_random_trajectories() -> None:
+    from agents.mpc import _violation_kernel
+
+    rng = np.random.default_rng(8)
+    codes = set()
+    for _ in range(3000):
+        n = 12
+        states = rng.normal([10.0, 25.0, 3.0, 0.0], [20.0, 5.0, 1.5, 0.5], (n, 4))
+        u = rng.normal(0.0, 2.0, (n, 2))
+        lo_x, hi_x = np.tile([-np.inf, 0.0, 1.0, -1.0], (n, 1)), np.tile([np.inf, 40.0, 6.0, 1.0], (n, 1))
+        lo_u, hi_u = np.tile([-6.0, -3.0], (n, 1)), np.tile([3.0, 3.0], (n, 1))
+        normals = rng.normal(size=(n, 4, 2))
+        a = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+        b = np.einsum("hrc,hc->hr", a, states[:, [0, 2]]) + rng.uniform(-0.5, 8.0, (n, 4))
+        half_s, half_d = np.full(n, 2.5), np.full(n, 1.0)
+        rows = rng.normal([0.5, 60.0], [0.3, 30.0], (int(rng.integers(0, 9)), 2))
+        if rng.random() < 0.3:  # a trajectory inside everything
+            states, u = np.clip(states, lo_x, hi_x), np.clip(u, lo_u, hi_u)
+            b, rows = b + 10.0, rows[:0]
+        want = _violation_numpy(states, u, a, b, (lo_x, hi_x), (lo_u, hi_u), half_s, half_d, rows, 1e-6)
+        assert _violation_kernel(states, u, a, b, lo_x, hi_x, lo_u, hi_u, half_s, half_d, rows, 1e-6) == want
+        codes.add(want[0])
+    assert codes == {0, 1, 2, 3, 4}
