@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from agents.ev_model import BicycleModel, PointMassModel
 from agents.mpc import Terminal
@@ -244,6 +245,14 @@ class TerminalSets:
         every TV i and every v_N in [0, v_cap]: on each of :data:`TERMINAL_ROWS` speed
         intervals the chord of g = max_i D_i - rear_i, raised to the largest excess of g over
         it at :data:`_SAMPLES` speeds (0 where g is convex, as it is for b_EV >= b_TV / 2)."""
+        v_tv = np.ascontiguousarray(rows[:, TV_COLUMN["v_s"]], dtype=float)
+        b_ev = self.terminal_brake / self.ev_scale
+        return _stopping_rows(v_tv, np.ascontiguousarray(rear, dtype=float), int(steps), self.dt, float(v_cap),
+                              self.b_tv, b_ev)  # fmt: skip
+
+    def stopping_rows_numpy(self, rows: np.ndarray, rear: np.ndarray, steps: int, v_cap: float) -> np.ndarray:
+        """:meth:`stopping_rows` stated in numpy with :meth:`braking_margin`: the compiled
+        kernel's reference (the same numbers, tested)."""
         knots = np.linspace(0.0, max(v_cap, 1e-3), TERMINAL_ROWS + 1)
         fine = np.linspace(0.0, knots[-1], TERMINAL_ROWS * _SAMPLES + 1)
         g = np.max(self.braking_margin(rows, steps, fine) - rear[:, None], axis=0)
@@ -365,4 +374,52 @@ def s_end(grids: PlannerGrids, tvs: np.ndarray, offset: int) -> np.ndarray:
     if present.size:
         n_f = grids.worst.shape[0]
         out[present] = grids.boxes[:, offset + n_f, 0, :]
+    return out
+
+
+@njit(cache=True)
+def _linspace(stop: float, num: int) -> np.ndarray:
+    """np.linspace(0, stop, num), the same floats: i * (stop / (num - 1)), the last one stop."""
+    step = stop / (num - 1)
+    out = np.empty(num)
+    for i in range(num):
+        out[i] = i * step + 0.0
+    out[num - 1] = stop
+    return out
+
+
+@njit(cache=True)
+def _margin(v: float, w: float, b_tv: float, b_ev: float) -> float:
+    """TerminalSets.braking_margin for one TV speed w after the horizon and one EV speed v."""
+    v = max(v, 0.0)
+    stops = v**2 / (2.0 * b_ev) - (w**2 / (2.0 * b_tv) if b_tv > 0 else 0.0 * w)
+    if b_ev > b_tv:
+        closing = v - w
+        meets = closing * b_tv / (b_ev - b_tv) <= w
+        lost = closing**2 / (2.0 * (b_ev - b_tv)) if meets else stops
+        return max(lost, 0.0) if closing > 0 else 0.0
+    return max(stops, 0.0)
+
+
+@njit(cache=True)
+def _stopping_rows(v_tv: np.ndarray, rear: np.ndarray, steps: int, dt: float, v_cap: float, b_tv: float,
+                   b_ev: float) -> np.ndarray:  # fmt: skip
+    """TerminalSets.stopping_rows_numpy as one loop."""
+    knots = _linspace(max(v_cap, 1e-3), TERMINAL_ROWS + 1)
+    n_fine = TERMINAL_ROWS * _SAMPLES + 1
+    fine = _linspace(knots[-1], n_fine)
+    g = np.full(n_fine, -np.inf)
+    for i in range(v_tv.shape[0]):
+        w = max(max(v_tv[i], 0.0) - b_tv * steps * dt, 0.0)  # the TV's slowest speed then
+        for k in range(n_fine):
+            g[k] = max(g[k], _margin(fine[k], w, b_tv, b_ev) - rear[i])
+    out = np.empty((TERMINAL_ROWS, 2))
+    for j in range(TERMINAL_ROWS):
+        g0, g1 = g[j * _SAMPLES], g[(j + 1) * _SAMPLES]
+        slope = (g1 - g0) / (knots[j + 1] - knots[j])
+        intercept = g0 - slope * knots[j]
+        excess = -np.inf
+        for k in range(j * _SAMPLES, (j + 1) * _SAMPLES + 1):
+            excess = max(excess, g[k] - (slope * fine[k] + intercept))
+        out[j, 0], out[j, 1] = slope, -(intercept + max(excess, 0.0))
     return out

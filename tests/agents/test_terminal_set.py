@@ -54,6 +54,22 @@ def test_the_stopping_gap_equals_a_simulation_and_the_rows_bound_it(terminal_bra
     assert np.max(exact - largest_s) < 1.5
 
 
+@pytest.mark.parametrize("terminal_brake", [None, 4.0])
+def test_the_compiled_stopping_rows_equal_their_numpy_statement(terminal_brake) -> None:
+    """The kernel behind ``stopping_rows`` against ``stopping_rows_numpy`` (braking_margin's
+    chords), bit for bit, for random TVs, rears, horizons and speed caps, both cases of
+    b_EV against b_TV."""
+    env = gym.make("gridmpc-stock-highway-v0", scenario=STOCK)
+    sets = make_agent("smpc_fmpc", env, {"terminal_brake": terminal_brake}).terminal_sets
+    rng = np.random.default_rng(2)
+    for _ in range(500):
+        n = int(rng.integers(1, 9))
+        tvs = _tv_rows(*((float(rng.uniform(0, 200)), float(rng.uniform(-1.0, 40.0)), 1.75) for _ in range(n)))
+        rear, steps, v_cap = rng.uniform(0.0, 150.0, n), int(rng.integers(1, 14)), float(rng.uniform(0.0, 45.0))
+        compiled = sets.stopping_rows(tvs, rear, steps, v_cap)
+        assert np.array_equal(compiled, sets.stopping_rows_numpy(tvs, rear, steps, v_cap))
+
+
 def _simulated_shrink(v_ev: float, v_tv: float, b_ev: float, b_tv: float, dt: float = 1e-4) -> float:
     """The gap lost while the EV brakes at b_ev to a stop and the TV brakes at b_tv to a stop
     (the terminal law against a TV braking at its bound): forward Euler, independent of the
