@@ -32,17 +32,47 @@ def _line_free(occ: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> bool:
     a, b = abs(x1 - x0), abs(y1 - y0)
     sx = 1 if x1 > x0 else (-1 if x1 < x0 else 0)
     sy = 1 if y1 > y0 else (-1 if y1 < y0 else 0)
-    if a >= b:
+    # minor(t) = floor((2 minor_delta t + major_delta) / (2 major_delta)), kept as a running
+    # remainder in [0, 2 major_delta) instead of a division per cell (the same integers).
+    if a >= b:  # along s: one column per cell
+        remainder, minor = a, 0
         for t in range(a + 1):
-            minor = (2 * b * t + a) // (2 * max(a, 1))
             if occ[x0 + sx * t, y0 + sy * minor]:
                 return False
-    else:
-        for t in range(b + 1):
-            minor = (2 * a * t + b) // (2 * b)
-            if occ[x0 + sx * minor, y0 + sy * t]:
-                return False
+            remainder += 2 * b
+            if remainder >= 2 * a:
+                remainder -= 2 * a
+                minor += 1
+        return True
+    remainder, minor = b, 0  # along d: one row per cell
+    for t in range(b + 1):
+        if occ[x0 + sx * minor, y0 + sy * t]:
+            return False
+        remainder += 2 * a
+        if remainder >= 2 * b:
+            remainder -= 2 * b
+            minor += 1
     return True
+
+
+@njit(cache=True)
+def _sees_both(occ: np.ndarray, i_rear: int, j: int, i_front: int, e1: int, e2: int) -> bool:
+    """Whether the rear cell (i_rear, j) sees both front cells e1 and e2 (steps 4-5)."""
+    return _line_free(occ, i_rear, j, i_front, e1) and _line_free(occ, i_rear, j, i_front, e2)
+
+
+@njit(cache=True)
+def _slide(occ: np.ndarray, i_rear: int, i_front: int, e1: int, e2: int, j_r1: int, j_r2: int) -> tuple[int, int]:
+    """m1 and m2: the low and high ends of the runs of rear cells that see both e1 and e2
+    holding the corners j_r1 and j_r2 (a corner that does not see them stays), by walking."""
+    m1, m2 = j_r1, j_r2
+    if _sees_both(occ, i_rear, j_r1, i_front, e1, e2):
+        while m1 > 0 and _sees_both(occ, i_rear, m1 - 1, i_front, e1, e2):
+            m1 -= 1
+    if _sees_both(occ, i_rear, j_r2, i_front, e1, e2):
+        while m2 < occ.shape[1] - 1 and _sees_both(occ, i_rear, m2 + 1, i_front, e1, e2):
+            m2 += 1
+    return m1, m2
 
 
 @njit(cache=True)
@@ -202,7 +232,6 @@ def regions_kernel(occupied: np.ndarray, s0: np.ndarray, ev_s: np.ndarray, ev_d:
     kind = np.zeros(n_h, dtype=np.int64)
     half, top = cell_s / 2, n_d - 1
     c_free = np.empty(n_d, dtype=np.bool_)
-    sees_both = np.empty(n_d, dtype=np.bool_)
     for h in range(n_h):
         occ = occupied[h]
         # Step 1: the rear and front columns, the EV's corner rows and its own cell.
@@ -219,10 +248,7 @@ def regions_kernel(occupied: np.ndarray, s0: np.ndarray, ev_s: np.ndarray, ev_d:
         # Step 3: the run of C_free holding (or nearest to) the EV's row.
         e1, e2 = _run_around(c_free, j_ev, False)
         # Steps 4-5: m1 down and m2 up the rear column while they see e1 and e2.
-        for j in range(n_d):
-            sees_both[j] = _line_free(occ, ir, j, jf, e1) and _line_free(occ, ir, j, jf, e2)
-        m1 = _run_around(sees_both, j_r1, True)[0]
-        m2 = _run_around(sees_both, j_r2, True)[1]
+        m1, m2 = _slide(occ, ir, jf, e1, e2, j_r1, j_r2)
         # Step 6: the trapezoid over the cells m1, e1, e2, m2.
         s_rear, s_front = s0[h] + ir * cell_s, s0[h] + (jf + 1) * cell_s
         v = _trapezoid(s_rear, s_front, m1, e1, e2, m2, half, d0, cell_d, top)
