@@ -4,7 +4,7 @@ kernel (numba), step by step instead of batched.
 The batched numpy form spends most of its time in numpy's per-call overhead on small
 arrays (about 1 ms for the 24 steps of both horizons, of a 3 ms planner step); this loop
 does the same integer work in about a tenth of that. It follows the numpy form line for
-line: the same Bresenham cells (closed form of the textbook loop), the same runs, the
+line: the same Bresenham cells (the closed form, kept as a running remainder), the same runs, the
 same separating-axis test and repair, the same float expressions for the vertices, so
 its regions are the numpy form's (``tests/gridmpc_env/test_grid_region_kernel.py``
 compares them on recorded and random grids). The half-spaces of the final vertices are
