@@ -3,12 +3,13 @@ kernel (numba), step by step instead of batched.
 
 The batched numpy form spends most of its time in numpy's per-call overhead on small
 arrays (about 1 ms for the 24 steps of both horizons, of a 3 ms planner step); this loop
-does the same integer work in about a tenth of that. It follows the numpy form line for
-line: the same Bresenham cells (the closed form, kept as a running remainder), the same runs, the
-same separating-axis test and repair, the same float expressions for the vertices, so
-its regions are the numpy form's (``tests/gridmpc_env/test_grid_region_kernel.py``
-compares them on recorded and random grids). The half-spaces of the final vertices are
-computed by the numpy form's own :func:`trapezoid_half_spaces`.
+does the same integer work in a tenth of that. It follows the numpy form line for line:
+the same Bresenham cells (its closed form, kept as a running remainder), the same runs,
+the same separating-axis test and repair, the same float expressions for the vertices and
+their half-spaces (as :func:`region.trapezoid_half_spaces`), so its regions are the numpy
+form's, bit for bit (``tests/gridmpc_env/test_grid_region_kernel.py`` compares them on
+random grids through every branch). Steps 4-5 walk from the EV's corner rows instead of
+testing every rear cell: only the runs holding the corners count.
 """
 
 from __future__ import annotations
