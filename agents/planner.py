@@ -214,8 +214,9 @@ class GridMPCAgent:
         def lateral() -> np.ndarray:  # the same for every obstacle set of this step
             return self.terminal_sets.lateral_reach(tvs, self.terminal_sets.stop_window(v_now))
 
+        any_lane_change = self.env.config.tv_model.lane_changes == "any"  # else the reach comes from the grids
+
         def obstacles(step_grids: PlannerGrids, offset: int) -> Obstacles:
-            any_lane_change = self.env.config.tv_model.lane_changes == "any"
             return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers,
                                                 lateral() if any_lane_change else None)  # fmt: skip
 

@@ -35,23 +35,16 @@ def _line_free(occ: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> bool:
     sy = 1 if y1 > y0 else (-1 if y1 < y0 else 0)
     # minor(t) = floor((2 minor_delta t + major_delta) / (2 major_delta)), kept as a running
     # remainder in [0, 2 major_delta) instead of a division per cell (the same integers).
-    if a >= b:  # along s: one column per cell
-        remainder, minor = a, 0
-        for t in range(a + 1):
-            if occ[x0 + sx * t, y0 + sy * minor]:
-                return False
-            remainder += 2 * b
-            if remainder >= 2 * a:
-                remainder -= 2 * a
-                minor += 1
-        return True
-    remainder, minor = b, 0  # along d: one row per cell
-    for t in range(b + 1):
-        if occ[x0 + sx * minor, y0 + sy * t]:
+    along_s = a >= b  # one column per cell, else one row per cell
+    major, minor_delta = (a, b) if along_s else (b, a)
+    remainder, minor = major, 0
+    for t in range(major + 1):
+        i, j = (t, minor) if along_s else (minor, t)
+        if occ[x0 + sx * i, y0 + sy * j]:
             return False
-        remainder += 2 * a
-        if remainder >= 2 * b:
-            remainder -= 2 * b
+        remainder += 2 * minor_delta
+        if remainder >= 2 * major:
+            remainder -= 2 * major
             minor += 1
     return True
 
