@@ -16,6 +16,7 @@ from numba import njit
 
 from gridmpc_env.env import GridMPCHighwayEnv
 from gridmpc_env.tv_model import double_integrator, linear_step
+from gridmpc_env.vehicles import SLOW_SPEED
 
 
 class PointMassModel:
@@ -34,7 +35,6 @@ class PointMassModel:
         self.x_min = np.array([-np.inf, ego.speed_bounds[0], half, ego.lateral_speed_bounds[0]])
         self.x_max = np.array([np.inf, ego.speed_bounds[1], env.geometry.width - half, ego.lateral_speed_bounds[1]])
         self.length, self.width = ego.length, ego.width
-        self._half: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @staticmethod
     def state_from_obs(ego_obs: np.ndarray) -> np.ndarray:
@@ -62,17 +62,23 @@ class PointMassModel:
         return x[..., 1]
 
     def footprint_half(self, x: np.ndarray, pad: float) -> tuple[np.ndarray, np.ndarray]:
-        """Half extents along s and d per state: the point mass keeps its axis-aligned box."""
-        n = x.shape[0]
-        if n not in self._half:
-            self._half[n] = (np.full(n, self.length / 2), np.full(n, self.width / 2))
-            for half in self._half[n]:
-                half.setflags(write=False)
-        return self._half[n]
+        """Half extents along s and d per state of the body as the env turns it: along the
+        velocity's course, atan(v_d / v_s) with v_s at least SLOW_SPEED (``RoadFrameVehicle.
+        heading_error``), plus ``pad`` where it moves across the road (a lane change at 5 m/s
+        turns it by 0.2 rad, half a metre wider than its upright box)."""
+        v_d = np.abs(x[:, 3])
+        phi = np.where(v_d > 0.0, np.arctan2(v_d, np.maximum(x[:, 1], SLOW_SPEED)) + pad, 0.0)
+        c, s = np.cos(phi), np.sin(phi)
+        return self.length / 2 * c + self.width / 2 * s, self.length / 2 * s + self.width / 2 * c
 
     def lateral_hold(self, x: np.ndarray, d_ref: float) -> float:
         """Lateral input a_d that steers toward d_ref (a PD on d and v_d)."""
         return float(-0.2 * (x[2] - d_ref) - 0.8 * x[3])
+
+    def lateral_seek(self, x: np.ndarray, d_ref: float) -> float:
+        """A brisk lateral input toward d_ref (critically damped in about 2 s): a guess for a
+        failsafe that must bring the EV's body into a lane within its horizon."""
+        return float(-1.5 * (x[2] - d_ref) - 2.4 * x[3])
 
 
 class _Buffered:
@@ -216,6 +222,15 @@ class BicycleModel:
         """Steering toward d_ref: the lane-following steering plus feedback on d and phi."""
         delta_ff, phi_ff = self.steady_steering(float(x[0]), float(x[2]))
         return float(delta_ff - 0.004 * (x[2] - d_ref) - 0.15 * (x[3] - phi_ff))
+
+    def lateral_seek(self, x: np.ndarray, d_ref: float) -> float:
+        """Brisk steering toward d_ref: a heading that closes the gap at up to 1.2 m/s (0.8 per
+        second of it), held by feedback on phi; a guess for a failsafe that must bring the
+        EV's body into a lane within its horizon."""
+        delta_ff, phi_ff = self.steady_steering(float(x[0]), float(x[2]))
+        v_d = float(np.clip(-0.8 * (x[2] - d_ref), -1.2, 1.2))
+        phi_ref = phi_ff + float(np.arcsin(np.clip(v_d / max(float(x[1]), 1.0), -0.4, 0.4)))
+        return float(delta_ff - 0.6 * (x[3] - phi_ref))
 
 
 def cruise(

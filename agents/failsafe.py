@@ -41,6 +41,9 @@ STANDSTILL = 0.1
 state of fail-safe planning (nuPlan never blames a stopped ego) [m/s]: the terminal law
 holds it there without a re-check the grid's cells could refuse a car stopped close behind."""
 LANE_SLACK = 0.15
+LANE_MARGIN = 0.05
+"""How far inside its lane's lines the body must be for the in-lane failsafe to leave out
+the TVs behind it [m] (the body's turn between two samples)."""
 """The in-lane failsafe keeps the EV's body this far inside its lane's lines [m] (the
 bicycle's heading widens its footprint across the road by a few centimetres)."""
 Trajectory = tuple[np.ndarray, np.ndarray]
@@ -139,7 +142,7 @@ class Failsafe:
             retry = scene.grids(braking, 1)
             fmpc = self.solve(x1, retry.fmpc_regions, braking, scene.obstacles(retry, 1), s_now, margin)
             grids = grids._replace(fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions)
-        if not fmpc.feasible and self.lane_band(x0) == self.lane_band(x1):  # in the lane from now on
+        if not fmpc.feasible:
             in_lane = self.solve_in_lane(x1, scene, 1, s_now, margin)
             if in_lane is not None and in_lane.feasible:
                 fmpc = in_lane
@@ -172,43 +175,107 @@ class Failsafe:
     def recheck(self, x0, scene: Scene) -> bool:
         """Whether the stored failsafe, extended by the terminal law to the FMPC's horizon,
         still avoids the worst-case occupancy of the TVs seen now and ends in today's
-        terminal set (phantoms included); or, if it keeps the EV's body in its lane, does so
-        leaving out the TVs beside and behind it (``responsible_followers``)."""
+        terminal set (phantoms included); or, if it brings the EV's body into one lane and
+        keeps it there, does so leaving out the TVs beside and behind it from then on
+        (``responsible_followers``).
+
+        The check is against the occupied cells themselves (eq. 3.17-3.18), not the convex
+        regions around the sequence: a failsafe that bends back across a lane line (a lane
+        change undone) may leave the convex region of a step that its path keeps clear of
+        every occupied cell, and refusing it then leaves nothing but braking in mid-change."""
         states, inputs = self.rollout(x0, 0)
         grids = scene.grids((states, inputs), 0)
         terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))
-        if self.fmpc.verify(x0, inputs, grids.fmpc_regions, terminal) == "":
+        if self.fmpc.verify(x0, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == "":
             return True
-        band = self.lane_band(x0)
-        if not self.settings.responsible_followers or band is None:
+        entry = self.lane_entry(states)
+        if not self.settings.responsible_followers or entry is None:
             return False
-        grids = scene.grids((states, inputs), 0, self.behind(scene))
-        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))._replace(lane=band)
-        return self.fmpc.verify(x0, inputs, grids.fmpc_regions, terminal) == ""
+        first, _ = entry
+        grids = scene.grids((states, inputs), 0, self.behind(scene, first + 1 if first > 0 else 0))
+        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))  # lane_entry: in the lane
+        return self.fmpc.verify(x0, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == ""
 
     def solve_in_lane(self, x_start, scene: Scene, offset: int, s_now=None, margin=0.0) -> MPCSolution | None:
-        """The in-lane failsafe (``responsible_followers``): an FMPC that keeps the EV's body
-        in its lane at every step, on regions that leave out the TVs beside and behind it,
-        warm-started by braking in the lane. None if it does not apply (the setting is off,
-        or the EV's body is not inside one lane now)."""
-        band = self.lane_band(x_start)
-        if not self.settings.responsible_followers or band is None:
+        """The in-lane failsafe (``responsible_followers``): an FMPC that brings the EV's body
+        into one lane and keeps it there, on regions that leave out the TVs beside and behind
+        it from the step its body is inside (before, while it spans two lanes, they count:
+        a TV may touch a side that sticks into its lane), warm-started by braking into that
+        lane. From inside a lane, that lane; from across a line, the lane of the EV's centre,
+        then the other. None if it does not apply (the setting is off)."""
+        if not self.settings.responsible_followers:
             return None
-        skip = self.behind(scene)
-        guess = self.terminal_law_rollout(x_start, self.settings.horizon_fmpc)
-        for attempt in range(2):
-            grids = scene.grids(guess, offset, skip)
-            obstacles = scene.obstacles(grids, offset)
-            terminal = self.sets.terminal(x_start, guess[0][-1], obstacles, s_now, margin)
-            terminal = terminal._replace(lane=band, d_band=(max(terminal.d_band[0], band[0]),
-                                                            min(terminal.d_band[1], band[1])))  # fmt: skip
-            v_ref = min(self.reference_speed, terminal.max_speed)
-            solution = self.fmpc.solve(x_start, grids.fmpc_regions, float(np.mean(band)), v_ref, guess, terminal,
-                                       rng=self.rng())  # fmt: skip
-            if solution.feasible or attempt == 1:
-                return solution
-            guess = self.braking_rollout(x_start, self.settings.horizon_fmpc, terminal)
-        return None
+        n = self.settings.horizon_fmpc
+        solution = None
+        inside = self.lane_band(x_start) is not None
+        for centre in self.lanes_touched(x_start):
+            guess = self.terminal_law_rollout(x_start, n) if inside else self.braking_into(x_start, n, centre)
+            entry = self.lane_entry(guess[0])
+            if entry is None:
+                continue  # its lateral bounds cannot bring the body into this lane in time
+            first, band = entry
+            skip = self.behind(scene, first + 1 if first > 0 else 0)  # held up to the entry, inclusive
+            for attempt in range(2):
+                grids = scene.grids(guess, offset, skip)
+                obstacles = scene.obstacles(grids, offset)
+                terminal = self.sets.terminal(x_start, guess[0][-1], obstacles, s_now, margin)
+                d_band = (max(terminal.d_band[0], band[0]), min(terminal.d_band[1], band[1]))
+                terminal = terminal._replace(lane=band, lane_from=max(first, 1), d_band=d_band)
+                v_ref = min(self.reference_speed, terminal.max_speed)
+                solution = self.fmpc.solve(x_start, grids.fmpc_regions, float(np.mean(band)), v_ref, guess, terminal,
+                                           rng=self.rng())  # fmt: skip
+                if solution.feasible and (first == 0 or self.in_lane_holds(x_start, solution, scene, offset, terminal)):
+                    return solution
+                if attempt == 0:
+                    guess = self.braking_rollout(x_start, n, terminal)
+                    if self.lane_entry(guess[0]) != entry:
+                        break  # the braking guess enters the lane later: its regions would not fit
+        return solution
+
+    def lanes_touched(self, x) -> list[float]:
+        """Centres of the lanes the EV's body is in: its own lane's, then (across a line) the
+        neighbour's on the side it sticks into."""
+        d = float(x[2])
+        own = self.lane_centre(d)
+        if self.lane_band(x) is not None:
+            return [own]
+        side = np.sign(d - own)
+        other = own + side * self.sets.geometry.lane_width
+        inside = self.sets.ego_width / 2 <= other <= self.sets.geometry.width - self.sets.ego_width / 2
+        return [own, other] if inside and side != 0 else [own]
+
+    def lane_entry(self, states: np.ndarray) -> tuple[int, tuple[float, float]] | None:
+        """(k, band): the first state x_k from which the EV's body (turned as the model turns
+        it) stays inside the lane the last state is in, ``LANE_MARGIN`` inside its lines, and
+        band, the range of d that keeps the upright body inside that lane; None if the last
+        state is not inside."""
+        band = self.lane_band(states[-1])
+        if band is None:
+            return None
+        _, half_d = self.model.footprint_half(states, 0.0)
+        centre = self.lane_centre(float(states[-1, 2]))
+        lo, hi = centre - self.sets.geometry.lane_width / 2, centre + self.sets.geometry.lane_width / 2
+        inside = (states[:, 2] - half_d >= lo + LANE_MARGIN) & (states[:, 2] + half_d <= hi - LANE_MARGIN)
+        if not inside[-1]:
+            return None
+        first = len(inside) - int(np.argmin(inside[::-1])) if not inside.all() else 0
+        return first, band
+
+    def in_lane_holds(self, x_start, solution: MPCSolution, scene: Scene, offset: int, terminal: Terminal) -> bool:
+        """Whether an in-lane FMPC's solution is certified as the rule that lets it leave out
+        the TVs behind asks: its body is inside the lane from some state x_k on, and it avoids
+        their worst case up to and with x_k (the interval before x_k the body may still span
+        two lanes). The QP bounds the upright body from ``terminal.lane_from``; the turned body
+        may enter a step later, and the TVs behind are then held one step longer."""
+        entry = self.lane_entry(solution.x)
+        if entry is None:
+            return False
+        first = entry[0]
+        if first + 1 <= terminal.lane_from:
+            return True  # the regions it was solved on held them that long
+        grids = scene.grids((solution.x, solution.u), offset, self.behind(scene, first + 1))
+        check = terminal._replace(lane=None)  # lane_entry: in the lane from x_first
+        return self.fmpc.verify(x_start, solution.u, None, check, (grids.worst, grids.fmpc_strips)) == ""
 
     def lane_band(self, x) -> tuple[float, float] | None:
         """The range of d that keeps the EV's body inside the lane it is in, if it is inside now."""
@@ -218,11 +285,17 @@ class Failsafe:
             return None
         return centre - slack, centre + slack
 
-    def behind(self, scene: Scene) -> np.ndarray:
+    def behind(self, scene: Scene, first: int = 0) -> np.ndarray:
         """TV rows beside or behind the EV now (rear behind its front): while the EV holds its
-        lane, such a TV may only run into its side or rear, which is on that TV."""
+        lane, such a TV may only run into its side or rear, which is on that TV. With
+        ``first`` > 0, per FMPC step (rows x steps): left out only from state x_first on, the
+        steps before it the EV's body spans two lanes."""
         present = scene.tvs[:, TV_COLUMN["presence"]] > 0
-        return present & ~self.sets.ahead_of_front(scene.tvs, scene.s_now)
+        behind = present & ~self.sets.ahead_of_front(scene.tvs, scene.s_now)
+        if first <= 0:
+            return behind
+        steps = np.arange(1, self.settings.horizon_fmpc + 1) >= first
+        return behind[:, None] & steps[None, :]
 
     def solve(self, x_start, regions, guess: Trajectory, obstacles: Obstacles, s_now=None, margin=0.0) -> MPCSolution:
         """The FMPC toward the terminal set of the lane its guess ends in, ``margin`` inside it."""
@@ -257,11 +330,20 @@ class Failsafe:
         return np.array([accel, self.model.lateral_hold(x, self.lane_centre(float(x[2])))])
 
     def terminal_law_rollout(self, x_start, n: int) -> Trajectory:
+        return self.braking_into(x_start, n, None)
+
+    def braking_into(self, x_start, n: int, centre: float | None) -> Trajectory:
+        """The terminal law from x_start for n steps; with ``centre``, braking as it does but
+        heading for that lane's centre briskly (``lateral_seek``), as a failsafe from across a
+        lane line must, into the lane within its horizon."""
         x = np.empty((n + 1, 4))
         u = np.empty((n, 2))
         x[0] = x_start
         for k in range(n):
-            u[k] = np.clip(self.terminal_law(x[k]), self.model.u_min, self.model.u_max)
+            law = self.terminal_law(x[k])
+            if centre is not None:
+                law[1] = self.model.lateral_seek(x[k], centre)
+            u[k] = np.clip(law, self.model.u_min, self.model.u_max)
             x[k + 1] = self.model.step(x[k], u[k])
         return x, u
 

@@ -20,7 +20,9 @@ from numba import njit
 from agents.ev_model import BicycleModel, PointMassModel
 from agents.qp import MPCQP
 from agents.settings import MPCWeights, SolverSettings
+from gridmpc_env.grid.geometry import GridStrips
 from gridmpc_env.grid.region import Regions
+from gridmpc_env.grid.worst_case import first_overlap
 
 
 class MPCSolution(NamedTuple):
@@ -53,8 +55,11 @@ class Terminal(NamedTuple):
     d_band: tuple[float, float] = (-np.inf, np.inf)
     """Range of d_N: near the centre of the lane the set belongs to [m]."""
     lane: tuple[float, float] | None = None
-    """Range of d at every step, or None: the in-lane failsafe keeps the EV's body in its
-    lane throughout (``agents.failsafe``) [m]."""
+    """Range of d from state ``lane_from`` on, or None: the in-lane failsafe keeps the EV's
+    body in one lane from there (``agents.failsafe``) [m]."""
+    lane_from: int = 1
+    """The first state x_k (k >= 1) that ``lane`` binds: later than 1 when the failsafe
+    starts with the EV's body across a lane line and must first bring it into the lane."""
 
     def s_excess(self, s: float, v: float) -> float:
         """How far (s, v) lies beyond the stopping rows [m] (< 0: inside; -inf: no rows)."""
@@ -170,22 +175,41 @@ class GridMPC:
             return self._fail(f"verification: {violation}", start, iterations, u, x + shift)
         return MPCSolution(True, u, x + shift, "", (time.perf_counter() - start) * 1e3, iterations)
 
-    def verify(self, x0: np.ndarray, u: np.ndarray, regions: Regions, terminal: Terminal | None) -> str:
+    def verify(
+        self, x0: np.ndarray, u: np.ndarray, regions: Regions | None, terminal: Terminal | None,
+        occupied: tuple[np.ndarray, GridStrips] | None = None,
+    ) -> str:  # fmt: skip
         """What the EXACT model, driven by ``u`` from x0, violates of ``regions``, the state and
         input bounds and ``terminal`` ('' if nothing): the re-check of a stored failsafe on a
         new observation. The terminal set's lateral pins (v_d = 0 or the lane's heading and
-        steering) are left out: the sequence continues with the terminal law, not an FMPC."""
-        if not regions.valid.all():
+        steering) are left out: the sequence continues with the terminal law, not an FMPC.
+
+        With ``occupied`` (a worst-case grid and its strips) the footprint is checked against
+        its occupied cells instead of ``regions`` (pass None): the occupancy itself is the
+        certificate; its convex regions are only what makes the FMPC a QP."""
+        if regions is not None and not regions.valid.all():
             return f"no admissible region at step {int(np.argmin(regions.valid)) + 1}"
         s0 = float(x0[0])
         shift = np.array([s0, 0.0, 0.0, 0.0])
-        regions = regions._replace(b=regions.b - regions.a[..., 0] * s0)
         x = self.model.rollout(x0 - shift, u, s0)
         bounds_x, bounds_u = self._bounds(terminal, pinned=False)
         rows = None if terminal is None else np.asarray(terminal.rows, dtype=float).reshape(-1, 2) - [0.0, s0]
         if terminal is not None:
             bounds_x[0][-1, 0] = terminal.min_s - s0
-        return self._violation(x, u, regions, bounds_x, bounds_u, rows)
+        if regions is None:
+            empty = np.zeros((len(u), 0, 2))
+            regions = Regions(np.ones(len(u), dtype=bool), np.zeros((len(u), 0, 2)), empty, np.zeros((len(u), 0)),
+                              np.zeros(len(u), dtype=int))  # fmt: skip
+        else:
+            regions = regions._replace(b=regions.b - regions.a[..., 0] * s0)
+        violation = self._violation(x, u, regions, bounds_x, bounds_u, rows)
+        if violation or occupied is None:
+            return violation
+        grid, strips = occupied
+        half_s, half_d = self.model.footprint_half(x[1:], 0.0)
+        tol = float(self.settings.constraint_tolerance)
+        step = first_overlap(grid, strips, x[1:, 0] + s0, x[1:, 2], np.asarray(half_s) - tol, np.asarray(half_d) - tol)
+        return "" if step < 0 else f"footprint meets the worst-case occupancy at step {step + 1}"
 
     def _bounds(self, terminal: Terminal | None, pinned: bool = True):
         model = self.model
@@ -195,8 +219,9 @@ class GridMPC:
             x_lo[-1, 2] = max(x_lo[-1, 2], terminal.d_band[0])
             x_hi[-1, 2] = min(x_hi[-1, 2], terminal.d_band[1])
             if terminal.lane is not None:
-                x_lo[:, 2] = np.maximum(x_lo[:, 2], terminal.lane[0])
-                x_hi[:, 2] = np.minimum(x_hi[:, 2], terminal.lane[1])
+                rows = slice(max(terminal.lane_from, 1) - 1, None)  # row k - 1 holds x_k
+                x_lo[rows, 2] = np.maximum(x_lo[rows, 2], terminal.lane[0])
+                x_hi[rows, 2] = np.minimum(x_hi[rows, 2], terminal.lane[1])
             if pinned and isinstance(model, BicycleModel):
                 x_lo[-1, 3] = x_hi[-1, 3] = terminal.heading
                 u_lo[-1, 1] = u_hi[-1, 1] = terminal.steering

@@ -164,7 +164,9 @@ class TerminalSets:
         s_now = float(x_start[0]) if s_now is None else s_now
         lane = self.geometry.lane_index(float(x_terminal[2]))
         centre = float(self.geometry.lane_centre(lane))
-        relevant = self.relevant_ahead(s_now, centre, obstacles)
+        _, half_d = self.model.footprint_half(np.asarray(x_start, dtype=float)[None], 0.0)
+        band = (float(x_start[2]) - float(half_d[0]), float(x_start[2]) + float(half_d[0]))
+        relevant = self.relevant_ahead(s_now, centre, obstacles, band)
         rows, s_end = obstacles.rows, obstacles.s_end
         gaps = (self.ego_length + rows[:, TV_COLUMN["length"]]) / 2 + self.settings.terminal_gap
         steps = end_step if end_step is not None else self.settings.horizon_fmpc + offset
@@ -310,14 +312,19 @@ class TerminalSets:
         hi = x[0] + v * t_top + 0.5 * a_hi * t_top**2 + v_max * (t - t_top) if v < v_max else x[0] + v * t
         return float(lo), float(hi)
 
-    def relevant_ahead(self, s_now: float, centre: float, obstacles: Obstacles) -> np.ndarray:
+    def relevant_ahead(
+        self, s_now: float, centre: float, obstacles: Obstacles, ev_band: tuple[float, float] | None = None
+    ) -> np.ndarray:
         """Rows the EV must end behind (or ahead of): ahead of the EV by centre and in the lane
         at ``centre`` now, or ahead of its front (rear beyond it, measurement error included)
         and able to reach an EV at that lane's centre before it has stopped (``reach``).
 
         What the set assumes of the others (``tv_behaviour.responsible`` in the env is more):
         TVs behind or beside the EV do not cut in ahead of it; a TV ahead may, at any time its
-        lateral bounds allow, and then brake at its bound.
+        lateral bounds allow, and then brake at its bound. One that has overtaken the EV
+        (``obstacles.overtakers``) counts only if it is in the EV's band already (``ev_band``,
+        the road strip the EV's body covers now): it does not cut in then, it is there, as
+        when the EV moves over from the lane beside it (the monitor's rule).
         """
         rows, reach = obstacles.rows, obstacles.reach
         present = rows[:, TV_COLUMN["presence"]] > 0
@@ -328,7 +335,10 @@ class TerminalSets:
         body = self.ego_width / 2 + self.settings.cut_in_margin
         with np.errstate(invalid="ignore"):
             may_cut_in = (reach[:, 0] - half_tv < centre + body) & (reach[:, 1] + half_tv > centre - body)
-        ahead = self.ahead_of_front(rows, s_now) & ~obstacles.overtakers
+        held = ~obstacles.overtakers
+        if ev_band is not None:
+            held |= (d + half_tv + self.noise_d > ev_band[0]) & (d - half_tv - self.noise_d < ev_band[1])
+        ahead = self.ahead_of_front(rows, s_now) & held
         return in_lane | (present & may_cut_in & ahead)
 
     def ahead_of_front(self, rows: np.ndarray, s_now: float) -> np.ndarray:

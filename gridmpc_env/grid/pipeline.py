@@ -14,7 +14,7 @@ from gridmpc_env.grid.occupancy import binary_grid, probabilistic_grid
 from gridmpc_env.grid.prediction import TVPrediction, covariance_sequence, maneuver_references
 from gridmpc_env.grid.region import Regions, admissible_regions, region_strips
 from gridmpc_env.grid.settings import GridSettings, RegionSettings
-from gridmpc_env.grid.worst_case import boxes_from_extremes, extreme_starts, worst_case_grid
+from gridmpc_env.grid.worst_case import across_steps, boxes_from_extremes, extreme_starts, worst_case_grid
 from gridmpc_env.observation import TV_COLUMN
 from gridmpc_env.vehicles import SLOW_SPEED
 
@@ -103,8 +103,9 @@ class GridPipeline:
                 the FMPC starts ``fmpc_offset`` steps after now (thesis Fig. 3.16).
             dt: sampling time [s].
             worst_case_skip: mask over the ``tvs`` rows left out of the FMPC's worst-case
-                grid (their reachable boxes are still computed): the planner's in-lane
-                failsafe, which TVs behind it must not run into.
+                grid (their reachable boxes are still computed), (n_rows,) for every step or
+                (n_rows, N_FMPC) per FMPC step: the planner's in-lane failsafe, which TVs
+                behind it must not run into once its body is inside one lane.
             smpc: also the SMPC's POG, BOG and regions; without, their fields hold no steps
                 (a re-plan of the failsafe needs only the FMPC's). The strips still span
                 both plans, so the FMPC's grids and regions are the same either way.
@@ -115,14 +116,16 @@ class GridPipeline:
         lengths, widths = rows[:, TV_COLUMN["length"]], rows[:, TV_COLUMN["width"]]
         n_tv = len(states)
         horizon = max(self.n_smpc, self.n_fmpc + fmpc_offset)
+        between = self.region_settings.between_samples
+        reach_steps = horizon + 1 if between else horizon  # the step after the FMPC's last
         refs = maneuver_references(states, rows[:, TV_COLUMN["lc_d"]], self.lane_width, self.lanes)
         # One batched rollout: every maneuver's mean (eq. 3.5) and both worst-case extremes (3.3).
         extreme_xi, extreme_u = extreme_starts(states, self.dynamics, self.w_max)
         starts = np.concatenate([np.repeat(states, 2, axis=0), extreme_xi])
         references = np.concatenate([refs.reshape(-1, 4), np.full((2 * n_tv, 4), np.nan)])
         bias = np.concatenate([np.zeros((2 * n_tv, 2)), extreme_u])
-        paths = self.dynamics.rollout(starts, horizon, references, bias)
-        mean = paths[: 2 * n_tv].reshape(n_tv, 2, horizon + 1, 4)
+        paths = self.dynamics.rollout(starts, reach_steps, references, bias)
+        mean = paths[: 2 * n_tv, : horizon + 1].reshape(n_tv, 2, horizon + 1, 4)
         weights = rows[:, [TV_COLUMN["p_lk"], TV_COLUMN["p_lc"]]].astype(float)
         prediction = TVPrediction(mean, self._covariance(horizon), weights)
         boxes = boxes_from_extremes(paths[2 * n_tv : 3 * n_tv], paths[3 * n_tv :])
@@ -138,12 +141,19 @@ class GridPipeline:
             bog = binary_grid(pog, self.settings.p_threshold)
         else:
             pog, bog = np.zeros((0, strips.n_s, strips.n_d)), np.zeros((0, strips.n_s, strips.n_d), dtype=bool)
+        window = boxes[:, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc]
+        if between:
+            window = across_steps(boxes[:, fmpc_offset : fmpc_offset + 2 + self.n_fmpc],
+                                  self.region_settings.lateral_pad)  # fmt: skip
+        turned_l, turned_w = self._turned(states, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
         held = np.ones(n_tv, dtype=bool)
         if worst_case_skip is not None:
-            held = ~np.asarray(worst_case_skip, dtype=bool)[tvs[:, TV_COLUMN["presence"]] > 0]
-        window = boxes[held, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc]
-        turned_l, turned_w = self._turned(states, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
-        worst = worst_case_grid(fmpc_strips, window, turned_l[held], turned_w[held])
+            skip = np.asarray(worst_case_skip, dtype=bool)[tvs[:, TV_COLUMN["presence"]] > 0]
+            if skip.ndim == 2:  # per FMPC step: a left-out box covers no cell
+                window = np.where(skip[:, :, None, None], np.nan, window)
+            else:
+                held = ~skip
+        worst = worst_case_grid(fmpc_strips, window[held], turned_l[held], turned_w[held])
         t1 = time.perf_counter()
         first = 0 if smpc else n_s  # the steps (of both plans) that get regions
         regions = admissible_regions(
@@ -160,7 +170,8 @@ class GridPipeline:
         smpc_regions = Regions(*(x[: n_s - first] for x in regions))
         fmpc_regions = Regions(*(x[n_s - first :] for x in regions))
         return PlannerGrids(
-            prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions, boxes, rows,
+            prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions, boxes[:, : horizon + 1],
+            rows,
             (t1 - t0) * 1e3, (t2 - t1) * 1e3,
         )  # fmt: skip
 

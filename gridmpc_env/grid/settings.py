@@ -56,7 +56,17 @@ class RegionSettings:
     """Rear column this far behind the EV's predicted rear [m]."""
     front_margin: float = 2.0
     """Front column one step of travel plus this far ahead of the EV's predicted front [m]."""
+    between_samples: bool = True
+    """Make the FMPC's worst-case grid hold between the samples, not only at them (the thesis
+    checks the samples): each step's TV box spans across the road its reach over the steps
+    before and after it, widened by ``lateral_pad``. A footprint clear of it at two samples is
+    then clear in between, also where it passes a TV's corner (ahead of it at one sample,
+    beside it at the next)."""
+    lateral_pad: float = 0.4
+    """The EV's own lateral travel over one step (its 1.5 m/s bound over 0.2 s) and the turn of
+    its body in that time [m]: how far its side may move between two samples."""
 
     def __post_init__(self) -> None:
         check(self.rear_margin >= 0, "rear_margin", f"must be >= 0 m, got {self.rear_margin}")
         check(self.front_margin >= 0, "front_margin", f"must be >= 0 m, got {self.front_margin}")
+        check(self.lateral_pad >= 0, "lateral_pad", f"must be >= 0 m, got {self.lateral_pad}")

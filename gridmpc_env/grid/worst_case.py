@@ -62,6 +62,25 @@ def boxes_from_extremes(upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
     return np.stack([lower[..., [0, 2]], upper[..., [0, 2]]], axis=-1)
 
 
+def across_steps(boxes: np.ndarray, pad: float) -> np.ndarray:
+    """Boxes (n, H + 2, 2, 2) of steps 0..H+1 -> (n, H, 2, 2) for steps 1..H that span across
+    the road all a TV may cover between the step before and the step after, widened by ``pad``
+    on both sides; along the road they stay the step's own.
+
+    Between two samples a TV's reach [d_min(t), d_max(t)] stays inside the hull of its ends
+    (d_min is concave in t, d_max convex: braking toward and accelerating toward the bounds),
+    so this box holds the TV at every instant of both neighbouring intervals. An EV whose side
+    moves at most ``pad`` in an interval and is clear of it across the road at one end is
+    clear across the road throughout; clear along the road at both ends (on the same side), it
+    is clear along the road throughout (to the millimetres of the two bodies' different
+    accelerations over one step). Either way no corner is cut between the samples."""
+    d_lo = np.minimum(np.minimum(boxes[:, :-2, 1, 0], boxes[:, 1:-1, 1, 0]), boxes[:, 2:, 1, 0]) - pad
+    d_hi = np.maximum(np.maximum(boxes[:, :-2, 1, 1], boxes[:, 1:-1, 1, 1]), boxes[:, 2:, 1, 1]) + pad
+    out = boxes[:, 1:-1].copy()
+    out[:, :, 1, 0], out[:, :, 1, 1] = d_lo, d_hi
+    return out
+
+
 def worst_case_grid(
     grid: GridWindow | GridStrips, boxes: np.ndarray, lengths: np.ndarray, widths: np.ndarray
 ) -> np.ndarray:
@@ -82,3 +101,26 @@ def worst_case_grid(
     # OR over TVs of outer products = a positive count in one batched matrix product.
     counts = np.matmul(hit_s.transpose(1, 2, 0).astype(np.float32), hit_d.transpose(1, 0, 2).astype(np.float32))
     return counts > 0
+
+
+def first_overlap(
+    occupied: np.ndarray, strips: GridStrips, s: np.ndarray, d: np.ndarray, half_s: np.ndarray, half_d: np.ndarray
+) -> int:
+    """The first step whose EV box (centre s, d; half extents along and across the road)
+    overlaps an occupied cell of its strip, or leaves the strip (cells not computed are not
+    known free); -1 if none. ``occupied`` (H, n_s, n_d) on ``strips``, one row of s, d, half_s,
+    half_d per step: the certificate of eq. 3.17-3.18 itself, not its convex inner
+    approximation (the admissible regions, which the FMPC needs to be a QP, not a check)."""
+    s_lo = (np.asarray(s) - half_s - strips.s0()) / strips.cell_s
+    s_hi = (np.asarray(s) + half_s - strips.s0()) / strips.cell_s
+    d_lo = (np.asarray(d) - half_d - strips.d0) / strips.cell_d
+    d_hi = (np.asarray(d) + half_d - strips.d0) / strips.cell_d
+    # Cell i spans [i, i + 1) in these units: the box meets cells floor(lo) .. ceil(hi) - 1.
+    i_lo, i_hi = np.floor(s_lo).astype(int), np.ceil(s_hi).astype(int) - 1
+    j_lo, j_hi = np.floor(d_lo).astype(int), np.ceil(d_hi).astype(int) - 1
+    for k in range(occupied.shape[0]):
+        if i_lo[k] < 0 or j_lo[k] < 0 or i_hi[k] >= strips.n_s or j_hi[k] >= strips.n_d:
+            return k
+        if occupied[k, i_lo[k] : i_hi[k] + 1, j_lo[k] : j_hi[k] + 1].any():
+            return k
+    return -1

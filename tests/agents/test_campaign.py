@@ -12,9 +12,10 @@ from agents import benchmark
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 
-HARD_SEEDS = (0, 2, 5)
-"""Seeds of random_two_lane on which the SMPC alone runs into a TV (campaign of 100
-episodes); seed 10 no longer does since the terminal set changed (at 4a8d66e) and is retired."""
+HARD_SEEDS = (2, 3, 5)
+"""Seeds of random_two_lane on which the SMPC alone runs into a TV, at fault (2, 3, 5, 12, 19,
+... of the first 40); seed 10 no longer does since the terminal set changed (at 4a8d66e),
+seed 0 since the point mass's footprint turns with its course as the env's body does."""
 
 
 @pytest.mark.parametrize("seed", HARD_SEEDS)

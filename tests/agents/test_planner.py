@@ -209,3 +209,61 @@ def test_with_a_fast_car_close_behind_the_in_lane_failsafe_keeps_the_ev_certifie
         applied[followers] = [t["applied"] for t in trace]
         assert all(t["invariant_holds"] == (followers is True) for t in trace)
     assert "emergency" not in applied[True] and set(applied[False]) == {"emergency"}
+
+
+def test_the_point_mass_footprint_is_the_envs_turned_body() -> None:
+    """The planner bounds the body the env collides: turned along the velocity's course
+    (``RoadFrameVehicle.heading_error``), half a metre wider at 5 m/s in a lane change."""
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
+    env.reset(seed=0)
+    base = env.unwrapped
+    model = make_agent("smpc_fmpc", env).model
+    assert model.name == "point_mass"
+    for v_s, v_d in ((25.0, 0.0), (25.0, 1.0), (5.0, -1.2), (0.5, 0.4)):
+        ego = base.ego
+        ego.state[1], ego.state[3] = v_s, v_d
+        phi = ego.heading_error
+        corners = np.array([[sx * ego.LENGTH / 2, sy * ego.WIDTH / 2] for sx in (-1, 1) for sy in (-1, 1)])
+        rot = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+        extent = np.abs(corners @ rot.T).max(axis=0)
+        half_s, half_d = model.footprint_half(np.array([[0.0, v_s, 1.75, v_d]]), 0.0)
+        assert (half_s[0], half_d[0]) == pytest.approx(tuple(extent), abs=1e-9)
+    env.close()
+
+
+def test_lane_entry_is_where_the_turned_body_stays_inside_the_last_lane(planner_under_way) -> None:
+    _, agent, _ = planner_under_way
+    failsafe = agent.failsafe
+    states = np.zeros((6, 4))
+    states[:, 1] = 20.0
+    states[:, 2] = [3.3, 3.6, 4.0, 4.4, 4.7, 5.0]  # across the line at 3.5 into the lane at 5.25
+    states[:, 3] = [1.0, 1.5, 1.5, 1.2, 0.8, 0.4]
+    first, band = failsafe.lane_entry(states)
+    _, half_d = agent.model.footprint_half(states, 0.0)
+    assert states[first, 2] - half_d[first] >= 3.5 + 0.05 > states[first - 1, 2] - half_d[first - 1]
+    assert band[0] <= 5.25 <= band[1]
+    assert failsafe.lane_entry(states[:3]) is None  # ends across the line
+    assert failsafe.lanes_touched(states[0]) == [1.75, 5.25] and failsafe.lanes_touched(states[-1]) == [5.25]
+
+
+@pytest.mark.parametrize(
+    ("scenario", "seed", "certified"),
+    [("family:braking:tv_bounds=thesis:tv_behaviour=non_reactive", 900051, True),  # failsafe left its regions
+     ("family:braking:tv_bounds=thesis:tv_behaviour=non_reactive", 900093, True),  # a corner cut between samples
+     ("family:dense:tv_bounds=thesis:tv_behaviour=non_reactive", 900138, True),  # the turned body spanned lanes
+     # an overtaker in the EV's band; later, creeping at 1 m/s into a jam, two steps brake uncertified
+     ("family:braking:tv_bounds=realistic:tv_behaviour=non_reactive", 900083, False)],
+)  # fmt: skip
+def test_a_lane_change_with_a_car_behind_or_beside_stays_safe(scenario: str, seed: int, certified: bool) -> None:
+    """Development seeds (900000 on) of the classes the campaign found: the EV brakes across
+    a lane line while a car closes from behind in the next lane, or moves over beside a car
+    that overtook it. The failsafe brings the body into a lane first, holding the cars
+    behind until it is inside, and holds a car in the EV's band against it; the independent
+    monitor finds nothing to blame the EV for."""
+    from gridmpc_env.families import load_family, parse_family
+
+    family, options = load_family(scenario), parse_family(scenario)
+    log = run_episode(family.base, "smpc_fmpc", seed, env_config=family.sample(seed, options.behaviour, options.bounds))
+    assert all(verdict.safe for verdict in log.monitor)
+    assert ("emergency" not in log.applied) == certified
+    assert not (log.contact and log.contact["at_fault"])

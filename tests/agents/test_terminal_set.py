@@ -131,6 +131,24 @@ def test_the_terminal_set_holds_the_ev_behind_a_phantom_and_a_car_that_may_cut_i
     assert terminal.s_excess(rear - 0.1, 0.0) <= 0.0 < terminal.s_excess(rear - 0.1, 20.0)
 
 
+def test_a_car_that_overtook_counts_once_it_is_in_the_evs_band() -> None:
+    """A car that overtook the EV may not cut in ahead of it; but one that is in the road
+    strip the EV's body covers already (the EV moves over from the lane beside it) is there,
+    and the set of the lane the EV moves to holds the EV behind it (the monitor's rule)."""
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config={"traffic": None, "tvs": []})
+    env.reset(seed=0)
+    sets = make_agent("smpc_fmpc", env).terminal_sets
+    tvs = _tv_rows((115.0, 6.0, 2.45))  # ahead in the EV's old lane, its body reaching the line
+    reach = sets.lateral_reach(tvs, sets.stop_window(7.0))
+    scene = Obstacles(tvs, np.array([[117.0, 130.0]]), reach, 1, np.ones(1, dtype=bool))  # an overtaker
+    assert not sets.relevant_ahead(100.0, 5.25, scene)[0]  # without the EV's band: never held
+    assert not sets.relevant_ahead(100.0, 5.25, scene, (4.25, 6.25))[0]  # the EV in its new lane
+    assert sets.relevant_ahead(100.0, 5.25, scene, (1.4, 4.0))[0]  # the EV across the line
+    straddling = sets.terminal(np.array([100.0, 7.0, 2.7, 0.9]), np.array([112.0, 5.0, 5.25, 0.0]), scene)
+    inside = sets.terminal(np.array([100.0, 7.0, 5.25, 0.0]), np.array([112.0, 5.0, 5.25, 0.0]), scene)
+    assert len(straddling.rows) > len(inside.rows)
+
+
 def test_the_qp_keeps_the_terminal_rows() -> None:
     """s_N + c_j v_N <= b_j, on a double integrator that would like to run at 30 m/s."""
     n, dt = 6, 0.2

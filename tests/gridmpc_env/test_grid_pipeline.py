@@ -59,3 +59,22 @@ def test_fmpc_only_grids_equal_the_fmpc_half_of_the_full_ones() -> None:
         for got, want in zip(fmpc.fmpc_regions, full.fmpc_regions, strict=True):
             assert np.array_equal(got, want)
         assert fmpc.pog.shape[0] == fmpc.bog.shape[0] == len(fmpc.smpc_regions.valid) == 0
+
+
+def test_a_tv_left_out_from_a_step_on_leaves_the_earlier_steps_as_they_were() -> None:
+    """The in-lane failsafe across a lane line holds the TVs behind until the EV's body is
+    inside the lane, then leaves them out: per FMPC step, the grid of all TVs before and
+    the grid without them after."""
+    tvs = np.zeros((8, 10))
+    tvs[0] = [1, 52.0, 24.0, 5.25, -0.3, 5.0, 2.0, 0.6, 0.4, 1.75]  # ahead on the left, may cut in
+    tvs[1] = [1, 30.0, 29.0, 1.75, 0.0, 4.5, 1.9, 1.0, 0.0, 1.75]  # behind in the EV's lane
+    behind = np.zeros(8, dtype=bool)
+    behind[1] = True
+    plan = _plan(1, v=22.0)
+    held = _pipeline().compute(tvs, _plan(1), plan, DT, 1, smpc=False)
+    left_out = _pipeline().compute(tvs, _plan(1), plan, DT, 1, behind, smpc=False)
+    per_step = np.zeros((8, N), dtype=bool)
+    per_step[1, 5:] = True  # from FMPC step 6 on
+    mixed = _pipeline().compute(tvs, _plan(1), plan, DT, 1, per_step, smpc=False)
+    assert np.array_equal(mixed.worst[:5], held.worst[:5]) and held.worst[:5].sum() > left_out.worst[:5].sum()
+    assert np.array_equal(mixed.worst[5:], left_out.worst[5:])

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from gridmpc_env.config import TVModelConfig
 from gridmpc_env.grid import GridSettings, window_around
-from gridmpc_env.grid.worst_case import reachable_boxes, worst_case_grid
+from gridmpc_env.grid.geometry import GridStrips
+from gridmpc_env.grid.worst_case import across_steps, first_overlap, reachable_boxes, worst_case_grid
 from gridmpc_env.tv_model import TVDynamics
 
 H = 13
@@ -78,3 +79,39 @@ def test_worst_case_grid_ors_the_tvs() -> None:
     one = worst_case_grid(window, reachable_boxes(states[:1], dyn, 12), size[0][:1], size[1][:1])
     two = worst_case_grid(window, reachable_boxes(states[1:], dyn, 12), size[0][1:], size[1][1:])
     assert np.array_equal(both, one | two)
+
+
+@settings(max_examples=40, deadline=None)
+@given(v_s=st.floats(2.0, 35.0), v_d=st.floats(-0.9, 0.9), d=st.floats(1.0, 6.0))
+def test_boxes_across_steps_hold_the_tv_between_samples(v_s, v_d, d) -> None:
+    """Between two samples the TV's reach across the road (the monitor's closed form, in
+    continuous time) stays inside the box of either sample made to span its neighbours."""
+    from gridmpc_env.safety import reach
+
+    dyn = TVDynamics.from_config(TVModelConfig(), 0.2)
+    state = np.array([[100.0, v_s, d, v_d]])
+    boxes = reachable_boxes(state, dyn, 14)
+    spanning = across_steps(boxes, 0.0)  # steps 1..13
+    lat = (float(dyn.u_min[1]), float(dyn.u_max[1]), float(dyn.v_min[1]), float(dyn.v_max[1]))
+    for k in range(1, 14):
+        t = np.linspace(0.2 * (k - 1), 0.2 * (k + 1), 41)
+        d_lo, d_hi, _, _ = reach.bounds(d, v_d, t, *lat)
+        # to 2 mm: the discrete extremes reach the speed bound at a step's end, not within it
+        assert spanning[0, k - 1, 1, 0] <= d_lo.min() + 2e-3 and d_hi.max() - 2e-3 <= spanning[0, k - 1, 1, 1]
+    assert np.array_equal(spanning[..., 0, :], boxes[:, 1:-1, 0, :])  # along the road: the step's own
+    padded = across_steps(boxes, 0.4)
+    assert np.allclose(padded[..., 1, 0], spanning[..., 1, 0] - 0.4) and np.allclose(
+        padded[..., 1, 1], spanning[..., 1, 1] + 0.4
+    )
+
+
+def test_first_overlap_finds_the_step_whose_box_meets_an_occupied_cell() -> None:
+    strips = GridStrips(np.array([0, 0, 0]), 0, 20, 8, 0.5, 0.25)  # 10 m x 2 m per step
+    occupied = np.zeros((3, 20, 8), dtype=bool)
+    occupied[1, 10, 4] = True  # s in [5, 5.5], d in [1, 1.25]
+    half = np.full(3, 0.5)
+    s, d = np.array([2.0, 2.0, 2.0]), np.array([1.1, 1.1, 1.1])
+    assert first_overlap(occupied, strips, s, d, half, half) == -1
+    assert first_overlap(occupied, strips, s + 3.0, d, half, half) == 1  # box [4.5, 5.5] x [0.6, 1.6]
+    assert first_overlap(occupied, strips, s + 2.5, d, half, half) == -1  # [4, 5]: touches the cell's edge only
+    assert first_overlap(occupied, strips, np.array([2.0, 2.0, 9.8]), d, half, half) == 2  # leaves the strip
