@@ -33,6 +33,7 @@ from agents.atomic import write_text_atomic
 from agents.campaign_report import number
 from agents.episode import run_episode
 from agents.metrics import LABELS, METRICS, episode_metrics
+from agents.progress import progress as make_progress
 from gridmpc_env import load_scenario
 from gridmpc_env._validation import build, check
 from gridmpc_env.families import ScenarioFamily, expand_families, is_family, load_family, parse_family
@@ -252,10 +253,13 @@ def _cell(metric: str, m: dict[str, float]) -> str:
 def run(
     scenarios: Sequence[str], agents: Sequence[str], episodes: int | Mapping[str, int], seed: int, out: Path,
     workers: int = 1,
-    resume: bool = False, progress: bool = False, executor: str = "local", ray_address: str | None = None,
+    resume: bool = False, progress: bool | str = False, executor: str = "local", ray_address: str | None = None,
     plots: bool = True,
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Run (or resume) the benchmark and write its files; returns all rows.
+
+    ``progress``: ``"bar"`` (or True) for a bar on stderr, ``"lines"`` for a plain line every
+    30 s or 5 % of the episodes (a log file, CI, a cluster job), False for none.
 
     Every finished episode is appended to ``episodes.journal.jsonl`` at once (nothing is
     lost on a crash or an interrupt; ``--resume`` reads it back), and ``episodes.csv`` is
@@ -279,7 +283,7 @@ def run(
                 "or another --out"
             )
     jobs = [j for j in planned if (j.scenario, j.agent, j.episode) not in done]
-    bar = _progress_bar(len(jobs)) if progress and jobs else None
+    bar = make_progress(len(jobs), progress in (True, "bar")) if progress and jobs else None
     out.mkdir(parents=True, exist_ok=True)
     try:
         with journal.open("a") as log:
@@ -290,8 +294,7 @@ def run(
                 if n % CSV_EVERY == 0:
                     write_text_atomic(csv_path, rows_to_csv(rows))
                 if bar is not None:
-                    bar.set_postfix_str(f"{row['scenario']} / {row['agent']}", refresh=False)
-                    bar.update()
+                    bar.update(row)
     finally:  # an interrupt too leaves every finished episode in the CSV
         if bar is not None:
             bar.close()
@@ -305,12 +308,6 @@ def run(
 
         write_plots(summary, out / "plots")
     return rows
-
-
-def _progress_bar(total: int) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="episode", file=sys.stderr, dynamic_ncols=True)
 
 
 def _execute(jobs: Sequence[Job], workers: int, executor: str = "local", ray_address: str | None = None,
@@ -380,6 +377,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--ray-address", help="address of an existing Ray cluster (with --executor ray)")
     parser.add_argument("--no-plots", action="store_true", help="skip the comparison plots")
     parser.add_argument("--resume", action="store_true", help="keep finished episodes of a previous run")
+    parser.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
     return parser.parse_args(argv)
 
 
@@ -414,6 +412,7 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
             check_scenario(scenario)  # a ConfigError (a ValueError: exit 2) names the problem
     _check_models(scenarios, agents)
     out = Path(args.out)
+    check_output(out, args.resume, args.overwrite)
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"
@@ -422,6 +421,20 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     except OSError as err:
         raise UserError(f"cannot write to output folder '{out}': {err.strerror}") from None
     return scenarios, agents, out
+
+
+RESULT_FILES = ("episodes.csv", JOURNAL, "summary.json")
+"""Files whose presence means a folder holds a run's results."""
+
+
+def check_output(out: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse to write into a folder that holds results unless told what to do with them."""
+    if resume and overwrite:
+        raise UserError("give --resume or --overwrite, not both")
+    held = [name for name in RESULT_FILES if (out / name).exists()]
+    if held and not (resume or overwrite):
+        raise UserError(f"'{out}' already holds results ({held[0]}): give --resume to continue them or "
+                        "--overwrite to replace them")  # fmt: skip
 
 
 def _expand(named: Sequence[str], suite: Suite) -> tuple[list[str], dict[str, int]]:
@@ -475,7 +488,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         rows = run(
-            scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume, sys.stderr.isatty(),
+            scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume,
+            "bar" if sys.stderr.isatty() else "lines",
             args.executor, args.ray_address, plots=not args.no_plots,
         )  # fmt: skip
     except UserError as err:

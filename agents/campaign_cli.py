@@ -34,6 +34,7 @@ def main(description: str, suite: str, out: str, write_report: Report, argv: Seq
     parser.add_argument("--executor", default="local", help="local (process pool) or ray")
     parser.add_argument("--ray-address", help="address of a running Ray cluster (with --executor ray)")
     parser.add_argument("--resume", action="store_true", help="keep the finished episodes of an earlier run")
+    parser.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
     parser.add_argument("--report", action="store_true", help="only redraw the report of an existing run")
     parser.add_argument("--out", default=out)
     args = parser.parse_args(argv)
@@ -55,8 +56,8 @@ def run(args: argparse.Namespace, out: Path) -> int:
     extra = [f"--{k}={v}" for k, v in options if v is not None]
     before = len(benchmark.read_rows(out / "episodes.csv")) if args.resume else 0
     start = time.perf_counter()
-    code = benchmark.main(["--suite", args.suite, "--out", str(out), "--no-plots", *extra,
-                           *(["--resume"] if args.resume else [])])  # fmt: skip
+    flags = [f"--{name}" for name in ("resume", "overwrite") if getattr(args, name)]
+    code = benchmark.main(["--suite", args.suite, "--out", str(out), "--no-plots", *extra, *flags])
     if code != 0:
         return code
     rows = benchmark.read_rows(out / "episodes.csv")

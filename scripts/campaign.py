@@ -34,8 +34,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, help="episodes per agent (the suite's 300 by default)")
     parser.add_argument("--workers", type=int, help="parallel episodes (the suite's 2 by default)")
     parser.add_argument("--out", default="results/campaign")
+    parser.add_argument("--resume", action="store_true", help="keep the finished episodes of an earlier run")
+    parser.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
     args = parser.parse_args(argv)
     extra = [f"--{k}={v}" for k, v in (("episodes", args.episodes), ("workers", args.workers)) if v is not None]
+    extra += [f"--{k}" for k in ("resume", "overwrite") if getattr(args, k)]
     code = benchmark.main(["--suite", "campaign", "--out", args.out, *extra])
     if code == 0:
         print(report(benchmark.read_rows(Path(args.out) / "episodes.csv")))

@@ -64,6 +64,47 @@ def test_resume_with_another_seed_is_refused(tmp_path: Path, capsys) -> None:
     assert (tmp_path / "episodes.csv").read_text() == before  # nothing lost
 
 
+def test_an_out_folder_with_results_is_refused_unless_resumed_or_overwritten(tmp_path: Path, capsys) -> None:
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--out", str(tmp_path)]
+    assert benchmark.main(argv) == 0
+    capsys.readouterr()
+    before = (tmp_path / "episodes.csv").read_text()
+    assert benchmark.main([*argv[:5], "1", *argv[6:]]) == 2  # a second, smaller run into the same folder
+    err = capsys.readouterr().err.strip()
+    assert err == f"error: '{tmp_path}' already holds results (episodes.csv): give --resume to continue them or " \
+                  "--overwrite to replace them"  # fmt: skip
+    assert (tmp_path / "episodes.csv").read_text() == before  # nothing lost
+    assert benchmark.main([*argv, "--resume", "--overwrite"]) == 2
+    assert benchmark.main([*argv[:5], "1", *argv[6:], "--overwrite"]) == 0
+    assert len(_rows(tmp_path)) == 1
+
+
+def test_without_a_terminal_progress_comes_as_lines(tmp_path: Path, capsys) -> None:
+    """A log file or CI gets a line per 5 % of the episodes (or 30 s): done / total, rate,
+    ETA, errors and collisions so far."""
+    assert benchmark.main(["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--no-plots",
+                           "--out", str(tmp_path)]) == 0  # fmt: skip
+    lines = [line for line in capsys.readouterr().err.splitlines() if "episodes (" in line]
+    assert len(lines) == 2 and lines[-1].startswith("2/2 episodes (100 %)")
+    assert "per min, ETA 0:00, 0 errors, 0 collisions" in lines[-1]
+
+
+def test_progress_lines_come_every_5_percent_or_30_seconds() -> None:
+    import io
+
+    from agents.progress import ProgressLines
+
+    now = [0.0]
+    out = io.StringIO()
+    progress = ProgressLines(200, out, clock=lambda: now[0])
+    for k in range(30):
+        now[0] += 0.1 if k < 20 else 40.0  # fast, then slow
+        progress.update({"status": "error" if k == 3 else "ok", "collision": 1.0 if k == 5 else 0.0})
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("10/200 episodes (5 %)") and lines[1].startswith("20/200")
+    assert len(lines) == 2 + 10 and lines[-1].startswith("30/200") and lines[-1].endswith("1 errors, 1 collisions")
+
+
 def test_a_crashing_episode_is_recorded_not_dropped(tmp_path: Path, monkeypatch) -> None:
     real = benchmark.run_episode
 
