@@ -362,8 +362,36 @@ def _execute_ray(jobs: Sequence[Job], workers: int, address: str | None) -> Iter
             ray.shutdown()
 
 
+def _epilog() -> str:
+    """What --help lists beyond the options: the names to choose from and the files a run writes."""
+    from gridmpc_env.scenarios import available
+    from gridmpc_env.stock import STOCK_IDS
+
+    def names(items: Iterable[str]) -> str:
+        return ", ".join(items)
+
+    return "\n".join([
+        f"scenarios:  {names(available('scenarios'))}",
+        f"families:   {names('family:' + f for f in available('families'))}",
+        "            (options :tv_behaviour=<responsible | non_reactive> and :tv_bounds=<preset>; "
+        f"bound presets: {names(available('tv_bounds'))})",
+        f"stock envs: {names(STOCK_IDS)} (highway-env's own traffic; options as <id>:lanes_count=3)",
+        f"suites:     {names(available('benchmarks'))}",
+        f"agents:     {names(AGENT_NAMES)}, sb3:<model.zip>",
+        "",
+        "a run writes into --out: episodes.csv (one row per episode: collisions, at-fault class, monitor",
+        "violations, speed, jerk, feasibility, planner ms, ...), summary.json and summary.md (per scenario",
+        "and agent: means with 95 % intervals, Wilson intervals of the collision rate), plots/ (bar charts,",
+        "speed against collisions; not with --no-plots), and while it runs episodes.journal.jsonl (every",
+        "finished episode at once; --resume reads it).",
+    ])  # fmt: skip
+
+
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description="Run agents through seeded episodes of scenarios.")
+    parser = argparse.ArgumentParser(
+        description="Run agents through seeded episodes of scenarios.", epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )  # fmt: skip
     parser.add_argument("--suite", help="a suite name in configs/benchmarks or a YAML path")
     parser.add_argument("--scenarios", help="comma-separated scenario names or YAML paths (overrides the suite)")
     parser.add_argument(

@@ -192,14 +192,19 @@ def train(
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description="Train a PPO or SAC baseline on a gridmpc scenario.")
-    parser.add_argument("--algo", required=True, help=f"one of {', '.join(ALGORITHMS)}")
-    parser.add_argument("--scenario", default="random_two_lane", help="scenario name or YAML path")
-    parser.add_argument("--timesteps", type=int, required=True, help="training budget in env steps")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", required=True, help="model path, ending in .zip")
-    parser.add_argument("--eval-freq", type=int, default=50_000, help="evaluate every this many env steps")
-    parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--algo", required=True, help=f"algorithm, one of {', '.join(ALGORITHMS)} (required)")
+    parser.add_argument("--scenario", default="random_two_lane",
+                        help="scenario preset name or YAML path (default: %(default)s)")  # fmt: skip
+    parser.add_argument("--timesteps", type=int, required=True, help="training budget in env steps (required)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the training envs and the policy; evaluation "
+                        "uses fixed held-out seeds (default: %(default)s)")  # fmt: skip
+    parser.add_argument("--out", required=True,
+                        help="model path, ending in .zip; the manifest goes beside it (required)")  # fmt: skip
+    parser.add_argument("--eval-freq", type=int, default=50_000,
+                        help="evaluate every this many env steps (default: %(default)s)")  # fmt: skip
+    parser.add_argument("--eval-episodes", type=int, default=10,
+                        help="episodes per evaluation (default: %(default)s)")  # fmt: skip
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default: %(default)s)")
     return parser.parse_args(argv)
 
 

@@ -3,6 +3,7 @@
 Importing the package registers ``gridmpc-highway-v0`` with Gymnasium.
 """
 
+from gridmpc_env._validation import ConfigError
 from gridmpc_env.actions import ActionMapper
 from gridmpc_env.config import EnvConfig
 from gridmpc_env.observation import EGO_FEATURES, TV_FEATURES
@@ -17,6 +18,7 @@ __all__ = [
     "STOCK_ENV_ID",
     "TV_FEATURES",
     "ActionMapper",
+    "ConfigError",
     "EnvConfig",
     "available_scenarios",
     "check_scenario",

@@ -255,3 +255,21 @@ def test_a_hard_family_runs_once_per_tv_behaviour_with_the_safety_columns(tmp_pa
         assert float(row["monitor_violations"]) >= 0 and row["collision_kind"] in ("", *KINDS)
         assert float(row["min_distance"]) >= 0 and row["uncertified_steps"] == "nan"  # IDM certifies nothing
     assert rows[0]["seed"] == rows[2]["seed"] == "900000"  # the same traffic for both behaviours
+
+
+def test_help_lists_what_to_choose_from_and_what_a_run_writes(capsys) -> None:
+    with pytest.raises(SystemExit):
+        benchmark.main(["--help"])
+    text = capsys.readouterr().out
+    for name in ("thesis_linear_lk", "family:braking", "tv_bounds", "realistic", "highway-v0", "failsafe",
+                 "episodes.csv", "summary.md", "--overwrite"):  # fmt: skip
+        assert name in text, name
+
+
+def test_config_error_is_public() -> None:
+    import gridmpc_env
+    from gridmpc_env import _validation
+
+    assert gridmpc_env.ConfigError is _validation.ConfigError and issubclass(gridmpc_env.ConfigError, ValueError)
+    with pytest.raises(gridmpc_env.ConfigError, match="nosuch"):
+        gridmpc_env.load_scenario("nosuch")

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gridmpc_env._validation import ConfigError, build
+from gridmpc_env import ConfigError
+from gridmpc_env._validation import build
 from gridmpc_env.families import ARC_SWEEP, ScenarioFamily, load_family
 
 

@@ -13,7 +13,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gridmpc_env._validation import ConfigError
+from gridmpc_env import ConfigError
 from gridmpc_env.config import EnvConfig
 from gridmpc_env.env import unwrap
 from gridmpc_env.observation import TV_FEATURES

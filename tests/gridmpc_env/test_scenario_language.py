@@ -9,8 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from gridmpc_env import EnvConfig, load_scenario
-from gridmpc_env._validation import ConfigError
+from gridmpc_env import ConfigError, EnvConfig, load_scenario
 from gridmpc_env.env import unwrap
 
 QUIET = {"traffic": None, "duration": 20.0, "road": {"lanes": 3}}

@@ -11,8 +11,7 @@ from hypothesis import strategies as st
 
 from agents import benchmark
 from agents.ev_model import make_model
-from gridmpc_env import make_env
-from gridmpc_env._validation import ConfigError
+from gridmpc_env import ConfigError, make_env
 from gridmpc_env.env import unwrap
 from gridmpc_env.observation import TV_FEATURES, validate_observation
 from gridmpc_env.stock import (
