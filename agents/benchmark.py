@@ -34,6 +34,7 @@ from agents.campaign_report import number
 from agents.episode import run_episode
 from agents.metrics import LABELS, METRICS, episode_metrics
 from agents.progress import progress as make_progress
+from agents.report import write_report
 from gridmpc_env import load_scenario
 from gridmpc_env._validation import build, check
 from gridmpc_env.families import ScenarioFamily, expand_families, is_family, load_family, parse_family
@@ -204,13 +205,16 @@ def collision_rate(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     return {"episodes": len(rows), "collision_rate": rate, "collision_low": low, "collision_high": high}
 
 
-def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
-    """Per 'scenario/agent': count, errors, and mean / 95 % CI half-width of every metric."""
+def summarize(rows: Sequence[dict[str, Any]], order: Sequence[str] = ()) -> dict[str, dict[str, dict[str, float]]]:
+    """Per 'scenario/agent': count, errors, and mean / 95 % CI half-width of every metric; the
+    keys in ``order`` first (the run's suite order), then any others sorted."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault(f"{row['scenario']}/{row['agent']}", []).append(row)
+    names = [k for k in dict.fromkeys(order) if k in groups] + sorted(set(groups) - set(order))
     summary: dict[str, dict[str, Any]] = {}
-    for name, group in sorted(groups.items()):
+    for name in names:
+        group = groups[name]
         ok = [r for r in group if r["status"] == "ok"]
         entry: dict[str, Any] = {"episodes": len(group), "errors": len(group) - len(ok)}
         for metric in METRICS:
@@ -227,27 +231,6 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
             entry[metric] = {"mean": mean, "ci95": half, "low": low, "high": high, "n": int(values.size)}
         summary[name] = entry
     return summary
-
-
-def summary_markdown(summary: dict[str, dict[str, Any]]) -> str:
-    shown = ("collision", "offroad", "mean_speed", "min_gap", "min_ttc", "rms_jerk", "failsafe_rate",
-             "planner_ms_p50")  # fmt: skip
-    lines = ["| scenario / agent | episodes | errors | " + " | ".join(shown) + " |",
-             "|---|---|---|" + "---|" * len(shown)]  # fmt: skip
-    for name, entry in summary.items():
-        cells = [_cell(metric, entry[metric]) for metric in shown]
-        lines.append(f"| {name} | {entry['episodes']} | {entry['errors']} | " + " | ".join(cells) + " |")
-    legend = ("Mean +- 95 % confidence half-width over episodes (t distribution); collision and off-road: "
-              "episodes with the event / episodes, [95 % Wilson interval of the rate].")  # fmt: skip
-    return legend + "\n\n" + "\n".join(lines) + "\n"
-
-
-def _cell(metric: str, m: dict[str, float]) -> str:
-    if not math.isfinite(m["mean"]):
-        return "-"
-    if metric in BINARY_METRICS:
-        return f"{round(m['mean'] * m['n'])}/{m['n']} [{m['low']:.2f}, {m['high']:.2f}]"
-    return f"{m['mean']:.3g}" + (f" +- {m['ci95']:.2g}" if math.isfinite(m["ci95"]) else "")
 
 
 def run(
@@ -300,13 +283,9 @@ def run(
             bar.close()
         write_text_atomic(csv_path, rows_to_csv(rows))
         journal.unlink(missing_ok=True)
-    summary = summarize(rows)
+    summary = summarize(rows, [f"{job.scenario}/{job.agent}" for job in planned])
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True))
-    write_text_atomic(out / "summary.md", summary_markdown(summary))
-    if plots:
-        from agents.bench_plots import write_plots
-
-        write_plots(summary, out / "plots")
+    write_report(out, agents, plots=plots)
     return rows
 
 
@@ -381,9 +360,11 @@ def _epilog() -> str:
         "",
         "a run writes into --out: episodes.csv (one row per episode: collisions, at-fault class, monitor",
         "violations, speed, jerk, feasibility, planner ms, ...), summary.json and summary.md (per scenario",
-        "and agent: means with 95 % intervals, Wilson intervals of the collision rate), plots/ (bar charts,",
-        "speed against collisions; not with --no-plots), and while it runs episodes.journal.jsonl (every",
-        "finished episode at once; --resume reads it).",
+        "and agent: means with 95 % intervals, Wilson intervals of the collision rate), results.md (the",
+        "README's table), plots/ (bar charts, speed against collisions; not with --no-plots), and while it",
+        "runs episodes.journal.jsonl (every finished episode at once; --resume reads it).",
+        "",
+        "gridmpc-bench report RESULTS_DIR redraws summary.md, results.md and plots/ from summary.json.",
     ])  # fmt: skip
 
 
@@ -508,6 +489,11 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["report"]:  # gridmpc-bench report RESULTS_DIR
+        from agents import report
+
+        return report.main(argv[1:])
     args = _parse(argv)
     try:
         scenarios, agents, out = _validate(args)
@@ -524,7 +510,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     errors = sum(r["status"] != "ok" for r in rows)
-    written = "episodes.csv, summary.json, summary.md" + ("" if args.no_plots else ", plots/")
+    written = "episodes.csv, summary.json, summary.md, results.md" + ("" if args.no_plots else ", plots/")
     print(f"{len(rows)} episodes ({errors} errors) in {out}: {written}")
     return 0
 

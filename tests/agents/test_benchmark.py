@@ -26,7 +26,8 @@ def test_bench_writes_csv_and_summaries(tmp_path: Path, capsys) -> None:
     assert [r["seed"] for r in rows if r["agent"] == "idm"] == ["3", "4"]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["thesis_linear_lk/smpc_fmpc"]["collision"]["mean"] == 0.0
-    assert "| thesis_linear_lk/idm | 2 | 0 |" in (tmp_path / "summary.md").read_text()
+    assert "|  | idm | 2 | 0 |" in (tmp_path / "summary.md").read_text()  # in the run's order, under its scenario
+    assert "| `thesis_linear_lk` | **smpc_fmpc** | 2 | 0 | 0/2 |" in (tmp_path / "results.md").read_text()
     assert "4 episodes (0 errors)" in capsys.readouterr().out
 
 
@@ -178,7 +179,7 @@ def test_plots_and_wilson_intervals(tmp_path: Path) -> None:
     summary = json.loads((tmp_path / "summary.json").read_text())
     collision = summary["thesis_linear_lk/smpc_fmpc"]["collision"]
     assert collision["low"] == 0.0 and collision["high"] == pytest.approx(0.6576, abs=1e-3)  # 0 of 2, Wilson
-    assert "0/2 [0.00, 0.66]" in (tmp_path / "summary.md").read_text()
+    assert "0/2 (0.0 %; 0.0-65.8 %)" in (tmp_path / "summary.md").read_text()
     low, high = benchmark.wilson_interval(0.5, 100)
     assert (low, high) == pytest.approx((0.4038, 0.5962), abs=1e-4)  # textbook value
 

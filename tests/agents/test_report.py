@@ -1,0 +1,70 @@
+"""The tables of a run (``gridmpc-bench report``): readable cells, the run's order, and the
+committed tables are what the report makes of their summary.json."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from agents import benchmark, report
+
+
+@pytest.mark.parametrize(
+    ("mean", "half", "text"),
+    [(0.00667, 1.2e-18, "0.00667"),  # a spread of nothing: three significant digits
+     (474.0, 750.0, "470 ± 750"),  # the mean to the spread's second digit
+     (29.551, 0.153, "29.55 ± 0.15"),
+     (8.7, 0.94, "8.70 ± 0.94"),
+     (3.0, math.nan, "3.00"),  # one episode: no interval
+     (math.nan, 1.0, "-")],
+)  # fmt: skip
+def test_an_estimate_keeps_the_digits_its_spread_allows(mean: float, half: float, text: str) -> None:
+    assert report.estimate(mean, half) == text
+
+
+def test_rates_are_percentages_and_counts_keep_their_wilson_interval() -> None:
+    assert report.percent(0.0825) == "8.2 %" and report.percent(0.0042) == "0.42 %" and report.percent(0.0) == "0.0 %"
+    entry = {"mean": 0.0, "ci95": 0.0, "low": 0.0, "high": 0.0369, "n": 100}
+    assert report.cell(entry, "episodes") == "0/100 (0.0 %; 0.0-3.7 %)" and report.cell(entry, "count") == "0/100"
+    assert report.cell({"mean": math.nan, "ci95": math.nan, "n": 0}, "estimate") == "-"
+
+
+def test_the_summary_keeps_the_suites_order() -> None:
+    rows = [{"scenario": s, "agent": a, "status": "ok", "collision": 0.0}
+            for s in ("zeta", "alpha") for a in ("smpc_fmpc", "idm")]  # fmt: skip
+    order = ["zeta/smpc_fmpc", "zeta/idm", "alpha/smpc_fmpc", "alpha/idm"]
+    assert list(benchmark.summarize(rows[::-1], order)) == order
+    assert list(benchmark.summarize(rows)) == sorted(order)
+
+
+def test_report_redraws_a_runs_tables_from_its_summary(tmp_path: Path, capsys) -> None:
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--no-plots", "--out"]
+    assert benchmark.main([*argv, str(tmp_path)]) == 0
+    written = {name: (tmp_path / name).read_text() for name in ("summary.md", "results.md")}
+    for name in written:
+        (tmp_path / name).unlink()
+    assert benchmark.main(["report", str(tmp_path), "--no-plots"]) == 0
+    assert all((tmp_path / name).read_text() == text for name, text in written.items())
+    assert benchmark.main(["report", str(tmp_path / "nosuch")]) == 2
+    assert "has no summary.json" in capsys.readouterr().err
+
+
+PUBLISHED = sorted(Path(__file__).parents[2].glob("docs/results/runs/*/summary.json"))
+"""Committed summaries of the runs the README and the docs quote."""
+
+
+@pytest.mark.parametrize("summary", PUBLISHED, ids=[p.parent.name for p in PUBLISHED])
+def test_the_committed_tables_are_what_the_report_makes_of_their_summary(summary: Path) -> None:
+    data = json.loads(summary.read_text())
+    assert (summary.parent / "summary.md").read_text() == report.summary_markdown(data)
+    results = (summary.parent / "results.md").read_text()
+    assert results.startswith(report.results_table(data, _agents(results)))
+
+
+def _agents(results: str) -> list[str]:
+    """The agent order the committed results.md was written with."""
+    names = [line.split("|")[2].strip().strip("*") for line in results.splitlines()[2:] if line.startswith("|")]
+    return list(dict.fromkeys(names))
