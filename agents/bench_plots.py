@@ -9,25 +9,40 @@ from typing import Any
 import numpy as np
 
 from agents.atomic import atomic_path
+from agents.plot_style import agent_color, agent_label
 
 BAR_METRICS = (
-    ("collision", "collision rate [-]"),
-    ("mean_speed", "mean speed [m/s]"),
-    ("min_gap", "min bumper gap [m]"),
-    ("rms_jerk", "RMS jerk [m/s^3]"),
-    ("failsafe_rate", "failsafe-applied rate [-]"),
-    ("planner_ms_p50", "policy time per step, median [ms]"),
+    ("collision", "episodes with a collision [%]", 100.0),
+    ("mean_speed", "mean speed [m/s]", 1.0),
+    ("min_gap", "min bumper gap [m]", 1.0),
+    ("rms_jerk", "RMS jerk [m/s^3]", 1.0),
+    ("failsafe_rate", "steps on the failsafe [%]", 100.0),
+    ("planner_ms_p50", "policy time per step, median [ms]", 1.0),
 )
+"""(metric, axis label with unit, scale from the summary's unit)."""
 
 
 def _split(summary: dict[str, Any]) -> tuple[list[str], list[str]]:
-    scenarios = sorted({k.split("/", 1)[0] for k in summary})
-    agents: list[str] = []
-    for key in summary:
-        agent = key.split("/", 1)[1]
-        if agent not in agents:
-            agents.append(agent)
-    return scenarios, agents
+    """Scenarios and agents in the run's order."""
+    keys = [key.rsplit("/", 1) for key in summary]
+    return list(dict.fromkeys(k[0] for k in keys)), list(dict.fromkeys(k[1] for k in keys))
+
+
+def _wrap(scenario: str, width: int = 18) -> str:
+    """A scenario name on short lines, so that neighbouring labels do not run into each
+    other: a line per colon (stock ids and families carry their options after them), long
+    parts broken after an underscore."""
+    lines = []
+    for part in scenario.split(":"):
+        line = ""
+        for word in part.split("_"):
+            if line and len(line) + 1 + len(word) > width:
+                lines.append(line + "_")
+                line = word
+            else:
+                line = f"{line}_{word}" if line else word
+        lines.append(line)
+    return "\n".join(lines)
 
 
 def _interval(m: dict[str, float]) -> tuple[float, float, float]:
@@ -39,12 +54,13 @@ def _interval(m: dict[str, float]) -> tuple[float, float, float]:
     return mean, max(down, 0.0), max(up, 0.0)
 
 
-def collision_rate_errorbar(ax: Any, x: Any, points: list[dict[str, float]], label: str) -> None:
+def collision_rate_errorbar(ax: Any, x: Any, points: list[dict[str, float]], label: str, color: str | None = None
+                            ) -> None:  # fmt: skip
     """Collision rate against ``x`` with its Wilson interval (``collision_rate`` / ``_low`` / ``_high``)."""
     rate = np.array([p["collision_rate"] for p in points])
     low = np.array([p["collision_low"] for p in points])
     high = np.array([p["collision_high"] for p in points])
-    ax.errorbar(x, rate, yerr=[rate - low, high - rate], marker="o", capsize=3, label=label)
+    ax.errorbar(x, rate, yerr=[rate - low, high - rate], marker="o", capsize=3, label=label, color=color)
 
 
 def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
@@ -66,23 +82,24 @@ def bar_charts(summary: dict[str, Any], path: Path) -> None:
     fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
     width = 0.8 / max(len(agents), 1)
     x = np.arange(len(scenarios))
-    for ax, (metric, label) in zip(axes.ravel(), BAR_METRICS, strict=True):
+    for ax, (metric, label, scale) in zip(axes.ravel(), BAR_METRICS, strict=True):
         for j, agent in enumerate(agents):
             means: list[float] = []
             errs: list[list[float]] = [[], []]
             for scenario in scenarios:
                 m = summary.get(f"{scenario}/{agent}", {}).get(metric)
                 mean, down, up = _interval(m) if m and math.isfinite(m["mean"]) else (math.nan, 0.0, 0.0)
-                means.append(mean)
-                errs[0].append(down)
-                errs[1].append(up)
-            ax.bar(x + (j - (len(agents) - 1) / 2) * width, means, width, yerr=errs, capsize=2, label=agent)
-        ax.set_xticks(x, [s.replace("_", "\n", 1) for s in scenarios], fontsize=8)
+                means.append(mean * scale)
+                errs[0].append(down * scale)
+                errs[1].append(up * scale)
+            ax.bar(x + (j - (len(agents) - 1) / 2) * width, means, width, yerr=errs, capsize=2,
+                   color=agent_color(agent), label=agent_label(agent))  # fmt: skip
+        ax.set_xticks(x, [_wrap(s, 12) for s in scenarios], fontsize=7)
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=len(agents), frameon=False)
     fig.suptitle("Per scenario and agent: mean and 95 % interval (rates: Wilson; others: t)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.05, 1.0, 1.0))
     save_figure(fig, path)
 
 
@@ -94,30 +111,31 @@ def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     scenarios, agents = _split(summary)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     cols = min(len(scenarios), 4)
     rows = -(-len(scenarios) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    handles: dict[str, Any] = {}
     for ax, scenario in zip(axes.ravel(), scenarios, strict=False):
-        for j, agent in enumerate(agents):
+        for agent in agents:
             entry = summary.get(f"{scenario}/{agent}")
             if not entry or not math.isfinite(entry["mean_speed"]["mean"]):
                 continue
-            c, cd, cu = _interval(entry["collision"])
+            c, cd, cu = (100.0 * value for value in _interval(entry["collision"]))
             v, vd, vu = _interval(entry["mean_speed"])
-            color = colors[j % len(colors)]
-            ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt="o", color=color, capsize=2, label=agent)
-            ax.annotate(agent, (c, v), textcoords="offset points", xytext=(5, 4), fontsize=7, color=color)
+            handles[agent] = ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt="o", capsize=2,
+                                         color=agent_color(agent), label=agent_label(agent))  # fmt: skip
         n = max(summary[k]["episodes"] for k in summary if k.startswith(f"{scenario}/"))
-        # stock ids carry their overrides after colons: one per line keeps the titles apart
-        ax.set_title(f"{scenario.replace(':', chr(10))} ({n} episodes)", fontsize=9)
-        ax.set(xlabel="collision rate [-]", ylabel="mean speed [m/s]")
-        ax.set_xlim(-0.03, max(ax.get_xlim()[1], 0.1))
+        ax.set_title(f"{_wrap(scenario)}\n({n} episodes)", fontsize=8)
+        ax.set(xlabel="episodes with a collision [%]", ylabel="mean speed [m/s]")
+        ax.set_xlim(-3.0, max(ax.get_xlim()[1], 10.0))
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(scenarios) :]:
         ax.set_visible(False)
+    # One legend for the figure: labels beside the points overlapped where agents were close.
+    fig.legend(list(handles.values()), [agent_label(a) for a in handles], loc="lower center", ncol=len(handles),
+               frameon=False)  # fmt: skip
     fig.suptitle("Speed against safety (up and left is better; bars: 95 % intervals, Wilson for the rate)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.08 / rows, 1.0, 1.0))
     save_figure(fig, path)
 
 

@@ -18,10 +18,8 @@ from matplotlib.patches import Rectangle
 
 from agents.episode import EpisodeLog
 from agents.metrics import FALLBACKS
+from agents.plot_style import agent_color, agent_label, agent_style
 from gridmpc_env.grid.plotting import EV_COLOR, TV_COLORS, draw_region, draw_road
-
-LABELS = {"smpc": "SMPC", "smpc_fmpc": "SMPC + FMPC", "idm": "IDM / MOBIL"}
-LINE_STYLES = {"smpc": "-", "smpc_fmpc": "--", "idm": ":"}
 
 
 def _save(fig, path: Path) -> Path:
@@ -55,7 +53,7 @@ def frames(logs: Sequence[EpisodeLog], path: Path, times: Sequence[float]) -> Pa
                 _box(ax, ego[j, 0], ego[j, 1], *log.ev_size, EV_COLOR, alpha)
                 for i, tv in enumerate(tvs[j]):
                     _box(ax, tv[0], tv[2], log.tv_sizes[i][0], log.tv_sizes[i][1], TV_COLORS[i % 2], alpha)
-            ax.set_title(f"{LABELS.get(log.agent, log.agent)}, t = {t[k]:.1f} s", fontsize=8)
+            ax.set_title(f"{agent_label(log.agent)}, t = {t[k]:.1f} s", fontsize=8)
             ax.set_xlabel("")
             ax.tick_params(labelsize=7)
     fig.suptitle(f"{logs[0].scenario}: EV blue, TVs red / orange, fading boxes: past 3 s", fontsize=10)
@@ -71,9 +69,9 @@ def distances(logs: Sequence[EpisodeLog], path: Path) -> Path:
         t, ego = log.array("time"), log.array("ego")
         tvs = np.array(log.tvs)
         for i in range(n_tv):
-            style = LINE_STYLES.get(log.agent, "-")
-            axes[0, i].plot(t, np.abs(ego[:, 0] - tvs[:, i, 0]), style, label=LABELS.get(log.agent, log.agent))
-            axes[1, i].plot(t, np.abs(ego[:, 1] - tvs[:, i, 2]), style, label=LABELS.get(log.agent, log.agent))
+            look = {"ls": agent_style(log.agent), "color": agent_color(log.agent), "label": agent_label(log.agent)}
+            axes[0, i].plot(t, np.abs(ego[:, 0] - tvs[:, i, 0]), **look)
+            axes[1, i].plot(t, np.abs(ego[:, 1] - tvs[:, i, 2]), **look)
     for i in range(n_tv):
         axes[0, i].set_title(f"to TV {i + 1}", fontsize=9)
         axes[0, i].set_ylabel("|dx| [m]")
@@ -94,12 +92,13 @@ def controls(logs: Sequence[EpisodeLog], path: Path) -> Path:
     units = {"a_s": "m/s^2", "a_d": "m/s^2", "a": "m/s^2", "delta": "rad"}
     for log in logs:
         t, u = log.array("time"), log.array("inputs")
-        style = LINE_STYLES.get(log.agent, "-")
+        color = agent_color(log.agent)
         for j in range(2):
-            axes[j].step(t, u[:, j], style, where="post", label=LABELS.get(log.agent, log.agent))
+            axes[j].step(t, u[:, j], agent_style(log.agent), color=color, where="post", label=agent_label(log.agent))
         fallback = [k for k, a in enumerate(log.applied) if a in FALLBACKS]
         if fallback:
-            axes[0].plot(t[fallback], u[fallback, 0], "o", ms=4, mfc="none", label=f"{LABELS.get(log.agent)}: failsafe")
+            axes[0].plot(t[fallback], u[fallback, 0], "o", ms=5, mfc="none", mec=color,
+                         label=f"{agent_label(log.agent)}: failsafe")  # fmt: skip
     for j in range(2):
         axes[j].set_ylabel(f"{names[j]} [{units.get(names[j], '')}]")
         axes[j].grid(alpha=0.3)
@@ -115,9 +114,9 @@ def velocities(logs: Sequence[EpisodeLog], path: Path) -> Path:
     fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
     for log in logs:
         t, ego = log.array("time"), log.array("ego")
-        style = LINE_STYLES.get(log.agent, "-")
-        axes[0].plot(t, ego[:, 2], style, label=LABELS.get(log.agent, log.agent))
-        axes[1].plot(t, ego[:, 3], style, label=LABELS.get(log.agent, log.agent))
+        look = {"ls": agent_style(log.agent), "color": agent_color(log.agent), "label": agent_label(log.agent)}
+        axes[0].plot(t, ego[:, 2], **look)
+        axes[1].plot(t, ego[:, 3], **look)
     axes[0].set_ylabel("v_x [m/s]")
     axes[1].set_ylabel("v_y [m/s]")
     axes[1].set_xlabel("t [s]")
@@ -152,7 +151,7 @@ def animation(log: EpisodeLog, path: Path, every: int = 2) -> Path:
             traj = step.get(key)
             if traj is not None and np.all(np.isfinite(traj)):
                 ax.plot(traj[:, 0], traj[:, 2], ".-", color=color, ms=3, lw=0.8)
-        ax.set_title(f"{log.scenario}, {LABELS.get(log.agent, log.agent)}: t = {t[k]:.1f} s, "
+        ax.set_title(f"{log.scenario}, {agent_label(log.agent)}: t = {t[k]:.1f} s, "
                      f"applied: {step.get('applied', '')}", fontsize=9)  # fmt: skip
 
     anim = FuncAnimation(fig, draw, frames=range(0, len(t), every))

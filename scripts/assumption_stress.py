@@ -32,6 +32,7 @@ from agents.bench_plots import collision_rate_errorbar, save_figure
 from agents.benchmark import collision_rate, parallel_map, rows_to_csv
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
+from agents.plot_style import agent_color
 from gridmpc_env._validation import deep_merge
 from gridmpc_env.families import ScenarioFamily, load_family
 
@@ -88,7 +89,7 @@ def plot(table: dict[str, dict[str, list[dict[str, float]]]], path: Path, family
     for ax, (kind, agents) in zip(axes, table.items(), strict=False):
         for agent, points in agents.items():
             factor = np.array([p["factor"] for p in points])
-            collision_rate_errorbar(ax, factor, points, agent)
+            collision_rate_errorbar(ax, factor, points, agent, agent_color(agent))
             axes[-1].plot(factor, [p["mean_speed"] for p in points], marker="o", label=f"{agent}, {kind}")
             episodes = max(episodes, *(p["episodes"] for p in points))
         ax.axvline(1.0, color="grey", lw=0.8, ls=":")

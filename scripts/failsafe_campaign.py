@@ -25,6 +25,7 @@ from agents import benchmark, campaign_cli, campaign_report
 from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
 from agents.campaign_report import cell
+from agents.plot_style import agent_color
 from gridmpc_env.families import expand_families, parse_family
 
 AGENT_NAMES = campaign_report.AGENT_NAMES
@@ -166,11 +167,11 @@ def plot(figures: dict[str, Any], path: Path) -> None:
         shift = x + (j - (len(agents) - 1) / 2) * width
         share = [figures[s][agent]["at_fault"] / max(figures[s][agent]["episodes"], 1) if agent in figures[s] else 0.0
                  for s in scenarios]  # fmt: skip
-        axes[0].bar(shift, share, width, color=f"C{j}", label=AGENT_NAMES.get(agent, agent))
+        axes[0].bar(shift, share, width, color=agent_color(agent), label=AGENT_NAMES.get(agent, agent))
         speeds = [figures[s][agent]["mean_speed"] if agent in figures[s] else np.nan for s in scenarios]
-        axes[1].bar(shift, speeds, width, color=f"C{j}")
+        axes[1].bar(shift, speeds, width, color=agent_color(agent))
     rates = [figures[s]["smpc_fmpc"]["failsafe_rate"] if "smpc_fmpc" in figures[s] else np.nan for s in scenarios]
-    axes[2].bar(x, rates, 0.6, color="C0")
+    axes[2].bar(x, rates, 0.6, color=agent_color("smpc_fmpc"))
     axes[0].set(ylabel="share of episodes [-]", title="at-fault collisions")
     axes[1].set(ylabel="[m/s]", title="mean speed")
     axes[2].set(ylabel="share of steps [-]", title="SMPC + FMPC: failsafe rate")

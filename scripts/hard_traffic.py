@@ -23,6 +23,7 @@ from agents import benchmark, campaign_cli, campaign_report
 from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
 from agents.campaign_report import cell
+from agents.plot_style import agent_color
 from gridmpc_env.families import expand_families
 
 COLUMNS = ("episodes", "errors", "collisions at fault (kind)", "not at fault (kind)", "episodes with violations",
@@ -92,7 +93,7 @@ def plot(figures: dict[str, Any], path: Path) -> None:
     width = 0.8 / max(len(agents), 1)
     x = np.arange(len(scenarios))
     for j, agent in enumerate(agents):
-        colour = f"C{j}"
+        colour = agent_color(agent)
         shift = x + (j - (len(agents) - 1) / 2) * width
 
         def share(key: str, agent: str = agent) -> list[float]:

@@ -26,6 +26,7 @@ from agents.bench_plots import collision_rate_errorbar, save_figure
 from agents.benchmark import collision_rate, parallel_map, rows_to_csv
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
+from agents.plot_style import agent_color
 
 AGENTS = ("smpc", "smpc_fmpc")
 
@@ -63,9 +64,10 @@ def plot(table: dict[str, list[dict[str, float]]], path: Path, scenario: str) ->
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for agent, points in table.items():
         p = [x["p_th"] for x in points]
-        axes[0].plot(p, [x["mean_speed"] for x in points], marker="o", label=agent)
-        axes[1].plot(p, [x["mean_min_gap"] for x in points], marker="o", label=agent)
-        collision_rate_errorbar(axes[2], p, points, agent)
+        color = agent_color(agent)
+        axes[0].plot(p, [x["mean_speed"] for x in points], marker="o", label=agent, color=color)
+        axes[1].plot(p, [x["mean_min_gap"] for x in points], marker="o", label=agent, color=color)
+        collision_rate_errorbar(axes[2], p, points, agent, color)
     axes[0].set_ylabel("mean speed [m/s]")
     axes[1].set_ylabel("mean of min bumper gap [m]")
     axes[2].set_ylabel("collision rate [-] (95 % Wilson)")

@@ -24,6 +24,7 @@ from agents import benchmark, campaign_report
 from agents.atomic import write_text_atomic
 from agents.bench_plots import save_figure
 from agents.campaign_report import number
+from agents.plot_style import agent_color
 
 NEAR_GAP = 2.0
 """Near miss: the smallest distance between the bodies below this [m]."""
@@ -111,11 +112,12 @@ def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
             lows.append(rate - point["collision_low"])
             highs.append(point["collision_high"] - rate)
         x = np.arange(len(groups)) + (j - (len(agents) - 1) / 2) * width
-        axes[0].bar(x, rates, width, yerr=[lows, highs], capsize=2, label=agent)
+        axes[0].bar(x, rates, width, yerr=[lows, highs], capsize=2, label=agent, color=agent_color(agent))
         for key, ax, limit in (("min_distance", axes[1], NEAR_GAP), ("min_ttc", axes[2], NEAR_TTC)):
             values = np.sort([number(r, key) for r in ok if r["agent"] == agent and math.isfinite(number(r, key))])
             if values.size:
-                ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", label=agent)
+                ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", label=agent,
+                        color=agent_color(agent))  # fmt: skip
             ax.axvline(limit, color="grey", ls=":", lw=1)
     axes[0].set_xticks(np.arange(len(groups)), groups, rotation=60, ha="right", fontsize=7)
     axes[0].set(ylabel="collision rate [-] (95 % Wilson)", title="collisions per part of the family")
