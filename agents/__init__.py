@@ -18,8 +18,8 @@ from gridmpc_env._validation import deep_merge
 
 AGENT_NAMES = ("smpc", "smpc_fmpc", "idm", "ppo", "sac")
 """The planner alone, the planner guarded by the FMPC, highway-env's IDM / MOBIL, and the
-committed PPO / SAC baselines (``models/<algo>_<ev model>.zip``). Any trained model is
-``sb3:<path.zip>``."""
+committed PPO / SAC baselines (``models/<algo>_<ev model>.onnx``, run with onnxruntime).
+Any trained model is ``sb3:<path.zip>`` (with the ``rl`` extra)."""
 SB3_PREFIX = "sb3:"
 
 
@@ -48,11 +48,15 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     from gridmpc_env.env import unwrap
 
     check_agent_name(name)
-    if name.startswith(SB3_PREFIX) or name in ("ppo", "sac"):
-        from agents.rl import SB3Agent, baseline_path
+    if name.startswith(SB3_PREFIX):
+        from agents.rl import SB3Agent
 
-        path = name[len(SB3_PREFIX) :] if name.startswith(SB3_PREFIX) else baseline_path(name, env)
-        return SB3Agent(path, env)
+        return SB3Agent(name[len(SB3_PREFIX) :], env)
+    if name in ("ppo", "sac"):  # the committed baselines run through onnxruntime: no torch needed
+        from agents.onnx_policy import OnnxAgent
+        from agents.rl import baseline_path
+
+        return OnnxAgent(baseline_path(name, env), env)
     if name == "idm":
         from agents.baselines import IDMAgent
 

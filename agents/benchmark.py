@@ -469,6 +469,7 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
     learned = [a for a in agents if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
     if not learned:
         return
+    from agents.onnx_policy import OnnxAgent
     from agents.rl import ModelError, SB3Agent, baseline_path
 
     for scenario in scenarios:
@@ -479,10 +480,11 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
             )
         env = make_env(scenario)
         for agent in learned:
-            given = agent[len(SB3_PREFIX) :]
-            path = Path(given).expanduser() if agent.startswith(SB3_PREFIX) else baseline_path(agent, env)
-            try:
-                SB3Agent(path, env)  # checks the manifest's digest, then the loaded model's spaces
+            try:  # each checks the manifest's digest, then the loaded model's spaces
+                if agent.startswith(SB3_PREFIX):
+                    SB3Agent(Path(agent[len(SB3_PREFIX) :]).expanduser(), env)
+                else:
+                    OnnxAgent(baseline_path(agent, env), env)
             except ModelError as err:
                 raise UserError(f"agent '{agent}' on scenario '{scenario}': {err}") from None
         env.close()

@@ -4,7 +4,8 @@ Vectorized training envs, a periodic deterministic evaluation on fixed held-out 
 (return, collision and off-road rate, mean speed) that keeps the best checkpoint, a
 learning-curve PNG and a JSON manifest (command, seed, budget, hyperparameters,
 versions, env interface digest, evaluation history). Outputs, all written atomically:
-``PATH.zip`` (the best checkpoint), ``PATH.json``, ``PATH.png``.
+``PATH.zip`` (the best checkpoint), ``PATH.json``, ``PATH.png`` and ``PATH.onnx`` (the
+policy exported for onnxruntime, :mod:`agents.onnx_policy`).
 
 Run: ``gridmpc-train --algo ppo --scenario random_two_lane --timesteps 1000000 --seed 0
 --out models/ppo_point_mass.zip``.
@@ -187,7 +188,10 @@ def train(
     }
     write_text_atomic(manifest_path(out), json.dumps(manifest, indent=2) + "\n")
     plot_learning_curve(history, out.with_suffix(".png"), f"{algo.upper()} on {scenario}")
-    return manifest
+    from agents.onnx_policy import export
+
+    export(out)  # the policy for runs without torch; it records itself in the manifest
+    return json.loads(manifest_path(out).read_text())
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:

@@ -33,6 +33,7 @@ def test_train_writes_model_manifest_and_curve(tiny_model: Path) -> None:
     assert {"stable-baselines3", "torch", "gymnasium", "highway-env"} <= set(manifest["versions"])
     assert manifest["eval"]["history"] and "collision_rate" in manifest["best"]
     assert tiny_model.with_suffix(".png").stat().st_size > 10_000
+    assert manifest["onnx"]["file"] == "ppo_tiny.onnx" and tiny_model.with_suffix(".onnx").is_file()
 
 
 def test_interface_digest_ignores_traffic_but_not_the_ev_model() -> None:
@@ -138,3 +139,52 @@ def test_committed_baselines_fit_every_default_scenario(tmp_path: Path) -> None:
     assert benchmark.main(argv) == 0
     rows = benchmark.read_rows(tmp_path / "episodes.csv")
     assert len(rows) == 2 * len(suite.scenarios) and {r["status"] for r in rows} == {"ok"}
+
+
+COMMITTED = sorted((Path(__file__).parents[2] / "models").glob("*.zip"))
+
+
+@pytest.mark.parametrize("model", COMMITTED, ids=[p.stem for p in COMMITTED])
+def test_each_onnx_policy_gives_the_torch_policys_action(model: Path) -> None:
+    """The committed ONNX export against SB3's own deterministic predict, on 1000
+    observations: 200 seen driving the model's scenario, 800 drawn across the feature box."""
+    from agents.onnx_policy import OnnxAgent
+    from agents.rl import SB3Agent, read_manifest
+    from gridmpc_env.registration import make_env
+
+    manifest = read_manifest(model)
+    env = make_env(manifest["scenario"])
+    onnx, torch_agent = OnnxAgent(model, env), SB3Agent(model, env)
+    seen, (obs, _) = [], env.reset(seed=0)
+    while len(seen) < 200:
+        seen.append(onnx.features.observation(obs))
+        action, _ = onnx.predict(obs)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset(seed=len(seen))
+    space = onnx.features.observation_space
+    drawn = np.random.default_rng(0).uniform(
+        np.maximum(space.low, -5), np.minimum(space.high, 5), (800, space.shape[0])
+    )
+    features = np.concatenate([np.array(seen), drawn]).astype(np.float32)
+    expected, _ = torch_agent.model.predict(features, deterministic=True)
+    np.testing.assert_allclose(onnx.act(features), expected, atol=1e-5, rtol=0)
+    env.close()
+
+
+def test_a_tampered_onnx_file_is_refused(tmp_path: Path) -> None:
+    import shutil
+
+    from agents.onnx_policy import OnnxAgent
+
+    for suffix in (".zip", ".json", ".onnx"):
+        shutil.copy(Path(__file__).parents[2] / "models" / f"ppo_point_mass{suffix}", tmp_path / f"m{suffix}")
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
+    OnnxAgent(tmp_path / "m.zip", env)  # as committed: fine
+    with (tmp_path / "m.onnx").open("ab") as f:
+        f.write(b"\0")
+    with pytest.raises(ModelError, match="not the file its manifest records"):
+        OnnxAgent(tmp_path / "m.zip", env)
+    (tmp_path / "m.onnx").unlink()
+    with pytest.raises(ModelError, match="ONNX policy not found"):
+        OnnxAgent(tmp_path / "m.zip", env)
