@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name
+from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name, replay
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
 from agents.episode import run_episode
@@ -111,6 +111,8 @@ class Job:
     spec: str = ""
     """What builds the agent when it differs from the label: ``sb3:`` with an absolute path,
     so that worker processes and Ray workers find the model whatever their folder."""
+    record: str = ""
+    """Folder for this episode's replay if it fails (``--record failures``), else empty."""
 
 
 class UserError(ValueError):
@@ -118,35 +120,55 @@ class UserError(ValueError):
 
 
 def plan_jobs(scenarios: Sequence[str], agents: Sequence[str], episodes: int | Mapping[str, int], seed: int,
-              ) -> list[Job]:  # fmt: skip
+              record: str = "") -> list[Job]:  # fmt: skip
     """Every (scenario, agent, episode); episode e has seed ``seed + e`` for every agent."""
     count = (lambda sc: episodes[sc]) if isinstance(episodes, Mapping) else (lambda sc: episodes)
     return [
-        Job(sc, ag, e, seed + e, _absolute_model(ag)) for sc in scenarios for ag in agents for e in range(count(sc))
-    ]
+        Job(sc, ag, e, seed + e, absolute_model(ag), record)
+        for sc in scenarios for ag in agents for e in range(count(sc))
+    ]  # fmt: skip
+
+
+def episode_setup(job: Job) -> tuple[str, dict[str, Any] | None, dict[str, Any]]:
+    """(scenario to build, its env overrides, what the row records of it) for one episode:
+    a family's draw for that seed, a stock id's variant, or a preset's."""
+    if is_family(job.scenario):
+        family = load_family(job.scenario)
+        options = parse_family(job.scenario)
+        overrides = family.sample(job.seed, options.behaviour, options.bounds)
+        described = ScenarioFamily.describe(overrides)
+        return family.base, overrides, {**described, "tv_behaviour": options.behaviour or "",
+                                         "tv_bounds": options.bounds or ""}  # fmt: skip
+    if is_stock(job.scenario):
+        return job.scenario, None, stock_variant(job.scenario)
+    return job.scenario, None, _variant(load_scenario(job.scenario))
+
+
+def episode_log(job: Job) -> Any:
+    """The episode of ``job``, driven from its seed (an :class:`~agents.episode.EpisodeLog`)."""
+    scenario, overrides, _ = episode_setup(job)
+    return run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides)
 
 
 def run_job(job: Job) -> dict[str, Any]:
-    """One episode's row; an exception becomes an ``error`` row."""
+    """One episode's row; an exception becomes an ``error`` row. With ``job.record``, a
+    failed episode (a collision or a monitor violation) is also drawn as a GIF there."""
     row: dict[str, Any] = {"scenario": job.scenario, "agent": job.agent, "episode": job.episode, "seed": job.seed}
     try:
-        scenario, overrides = job.scenario, None
-        if is_family(job.scenario):
-            family = load_family(job.scenario)
-            options = parse_family(job.scenario)
-            scenario, overrides = family.base, family.sample(job.seed, options.behaviour, options.bounds)
-            row.update(
-                ScenarioFamily.describe(overrides), tv_behaviour=options.behaviour or "", tv_bounds=options.bounds or ""
-            )
-        elif is_stock(job.scenario):
-            row.update(stock_variant(job.scenario))
-        else:
-            row.update(_variant(load_scenario(job.scenario)))
+        scenario, overrides, described = episode_setup(job)
+        row.update(described)
         log = run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides)
         row.update(tvs=len(log.tv_sizes), status="ok", error="", **episode_metrics(log))
     except Exception as err:  # a crashed episode is data, not a crash of the run
         row.update(status="error", error=f"{type(err).__name__}: {err}", **{m: math.nan for m in METRICS})
         row.update(dict.fromkeys(LABELS, ""))
+        return row
+    if job.record and replay.is_failure(row):
+        try:
+            replay.draw(log, Path(job.record), job.scenario, job.agent, job.episode)
+        except Exception as err:  # a replay that cannot be drawn must not cost the row
+            logging.getLogger(__name__).warning("replay of %s / %s / %d failed: %s", job.scenario, job.agent,
+                                                job.episode, err)  # fmt: skip
     return row
 
 
@@ -237,9 +259,12 @@ def run(
     scenarios: Sequence[str], agents: Sequence[str], episodes: int | Mapping[str, int], seed: int, out: Path,
     workers: int = 1,
     resume: bool = False, progress: bool | str = False, executor: str = "local", ray_address: str | None = None,
-    plots: bool = True,
+    plots: bool = True, record: str = "none",
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Run (or resume) the benchmark and write its files; returns all rows.
+
+    ``record``: ``"failures"`` draws every episode with a collision or a monitor violation
+    as a GIF into ``out/replays`` (:mod:`agents.replay`).
 
     ``progress``: ``"bar"`` (or True) for a bar on stderr, ``"lines"`` for a plain line every
     30 s or 5 % of the episodes (a log file, CI, a cluster job), False for none.
@@ -256,7 +281,8 @@ def run(
         rows += [r for r in read_journal(journal) if (r["scenario"], r["agent"], int(r["episode"])) not in known]
     elif journal.exists():
         journal.unlink()
-    planned = plan_jobs(scenarios, agents, episodes, seed)
+    folder = str((out / replay.REPLAYS).resolve()) if record == "failures" else ""
+    planned = plan_jobs(scenarios, agents, episodes, seed, folder)
     done = {(r["scenario"], r["agent"], int(r["episode"])): int(r["seed"]) for r in rows}
     for job in planned:
         if done.get((job.scenario, job.agent, job.episode), job.seed) != job.seed:
@@ -387,6 +413,9 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--no-plots", action="store_true", help="skip the comparison plots")
     parser.add_argument("--resume", action="store_true", help="keep finished episodes of a previous run")
     parser.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
+    parser.add_argument("--record", default="none", choices=replay.RECORD_MODES,
+                        help="'failures': a GIF of every episode with a collision or a monitor violation in "
+                        "OUT/replays (default: none)")  # fmt: skip
     return parser.parse_args(argv)
 
 
@@ -458,7 +487,7 @@ def _expand(named: Sequence[str], suite: Suite) -> tuple[list[str], dict[str, in
     return scenarios, per_scenario
 
 
-def _absolute_model(agent: str) -> str:
+def absolute_model(agent: str) -> str:
     if agent.startswith(SB3_PREFIX):
         return SB3_PREFIX + str(Path(agent[len(SB3_PREFIX) :]).expanduser().resolve())
     return agent
@@ -506,7 +535,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows = run(
             scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume,
             "bar" if sys.stderr.isatty() else "lines",
-            args.executor, args.ray_address, plots=not args.no_plots,
+            args.executor, args.ray_address, plots=not args.no_plots, record=args.record,
         )  # fmt: skip
     except UserError as err:
         print(f"error: {err}", file=sys.stderr)

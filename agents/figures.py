@@ -132,7 +132,7 @@ def animation(log: EpisodeLog, path: Path, every: int = 2) -> Path:
     """GIF in the road frame: vehicles, the SMPC plan (blue), the failsafe plan (orange)
     and the current SMPC regions."""
     t, ego = log.array("time"), log.array("ego")
-    fig, ax = plt.subplots(figsize=(9, 2.4))
+    fig, ax = plt.subplots(figsize=(9, 2.7))
 
     def draw(k: int) -> None:
         ax.clear()
@@ -153,6 +153,9 @@ def animation(log: EpisodeLog, path: Path, every: int = 2) -> Path:
                 ax.plot(traj[:, 0], traj[:, 2], ".-", color=color, ms=3, lw=0.8)
         ax.set_title(f"{log.scenario}, {agent_label(log.agent)}: t = {t[k]:.1f} s, "
                      f"applied: {step.get('applied', '')}", fontsize=9)  # fmt: skip
+        ax.set_xlabel("s [m]; dots: SMPC plan (blue), failsafe plan (orange); shaded: the SMPC's regions of "
+                      "steps 1, 4, 7, 10 (each where the EV is planned then)", fontsize=7)  # fmt: skip
+        fig.subplots_adjust(bottom=0.22)
 
     anim = FuncAnimation(fig, draw, frames=range(0, len(t), every))
     path.parent.mkdir(parents=True, exist_ok=True)

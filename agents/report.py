@@ -141,6 +141,18 @@ def _table(summary: dict[str, dict[str, Any]], columns: Sequence[Column], agents
     return "\n".join(lines)
 
 
+def replays_section(folder: Path) -> str:
+    """Links to the run's failure replays (``--record failures``), if it has any."""
+    gifs = sorted((folder / "replays").glob("*.gif"))
+    if not gifs:
+        return ""
+    lines = ["", "## Failure replays", "",
+             "Every episode with a collision or a safety-monitor violation (`--record failures`; "
+             "`gridmpc-replay RUN --episode K` redraws any episode):", ""]  # fmt: skip
+    lines += [f"- [{gif.stem.replace('__', ' / ')}](replays/{gif.name})" for gif in gifs]
+    return "\n".join(lines) + "\n"
+
+
 def write_report(folder: Path, agents: Sequence[str] | None = None, bold: str = "smpc_fmpc",
                  plots: bool = True) -> list[Path]:  # fmt: skip
     """``summary.md``, ``results.md`` and (with ``plots``) ``plots/`` of the run in ``folder``,
@@ -150,7 +162,7 @@ def write_report(folder: Path, agents: Sequence[str] | None = None, bold: str = 
         raise FileNotFoundError(f"'{folder}' has no summary.json: is it a benchmark run's --out?")
     summary = json.loads(source.read_text())
     written = [folder / "summary.md", folder / "results.md"]
-    write_text_atomic(written[0], summary_markdown(summary))
+    write_text_atomic(written[0], summary_markdown(summary) + replays_section(folder))
     write_text_atomic(written[1], results_table(summary, agents, bold) + "\n")
     if plots:
         from agents.bench_plots import write_plots

@@ -274,3 +274,27 @@ def test_config_error_is_public() -> None:
     assert gridmpc_env.ConfigError is _validation.ConfigError and issubclass(gridmpc_env.ConfigError, ValueError)
     with pytest.raises(gridmpc_env.ConfigError, match="nosuch"):
         gridmpc_env.load_scenario("nosuch")
+
+
+def test_failures_are_recorded_and_any_episode_replays_from_its_seed(tmp_path: Path, capsys) -> None:
+    """SMPC alone runs into a TV on random_two_lane seed 2 (see test_campaign): with
+    ``--record failures`` that episode is drawn, linked from summary.md, and
+    ``gridmpc-replay`` redraws any episode, failed or not."""
+    from agents import replay
+
+    argv = ["--scenarios", "random_two_lane", "--agents", "smpc", "--episodes", "2", "--seed", "1", "--no-plots",
+            "--record", "failures", "--out", str(tmp_path)]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    rows = _rows(tmp_path)
+    assert float(rows[1]["collision"]) > 0  # seed 2
+    failed = sorted(int(r["episode"]) for r in rows if replay.is_failure(r))
+    gifs = sorted((tmp_path / "replays").glob("*.gif"))
+    assert [g.name for g in gifs] == [replay.replay_name("random_two_lane", "smpc", k) for k in failed]
+    assert all(f"(replays/{gif.name})" in (tmp_path / "summary.md").read_text() for gif in gifs)
+    capsys.readouterr()
+    other = tmp_path / "again"
+    assert replay.main([str(tmp_path), "--episode", "1", "--out", str(other)]) == 0
+    redrawn = other / gifs[-1].name
+    assert redrawn.stat().st_size > 10_000 and redrawn.read_bytes() == gifs[-1].read_bytes()  # the same episode
+    assert replay.main([str(tmp_path), "--episode", "7"]) == 2
+    assert "no episode 7" in capsys.readouterr().err
