@@ -1,4 +1,4 @@
-"""agents: the grid-based SMPC + FMPC planner and its baselines (DESIGN.md section 5).
+"""agents: the grid-based SMPC + FMPC planner and its baselines (docs/architecture.md, Planner).
 
 ``make_agent(name, env, config=None)`` builds any of them; every agent speaks
 stable-baselines3's PolicyPredictor: ``predict(obs, state, episode_start, deterministic)``

@@ -205,7 +205,7 @@ class BicycleModel:
 
     def footprint_half(self, x: np.ndarray, pad: float) -> tuple[np.ndarray, np.ndarray]:
         """Half extents of the rotated footprint along s and d, for a heading error up to
-        |phi| + pad (the padding of DESIGN.md section 4, note 2)."""
+        |phi| + pad (docs/architecture.md, Grid details, 2)."""
         phi = np.abs(x[:, 3]) + pad
         half_s = self.length / 2 * np.cos(phi) + self.width / 2 * np.sin(phi)
         half_d = self.length / 2 * np.sin(phi) + self.width / 2 * np.cos(phi)

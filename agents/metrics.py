@@ -1,4 +1,4 @@
-"""Per-episode metrics (DESIGN.md section 6) from an :class:`~agents.episode.EpisodeLog`."""
+"""Per-episode metrics (docs/architecture.md, Benchmark and outputs) from an :class:`~agents.episode.EpisodeLog`."""
 
 from __future__ import annotations
 

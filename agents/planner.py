@@ -1,6 +1,6 @@
 """The grid-based SMPC, alone or guarded by the FMPC (thesis Fig. 3.16): the orchestration.
 
-Composition, not inheritance (STYLE.md 7): :class:`GridMPCAgent` owns the grid
+Composition, not inheritance: :class:`GridMPCAgent` owns the grid
 pipeline, the lane policy, one SMPC and (for ``smpc_fmpc``) the failsafe, and decides per
 step which input to apply:
 

@@ -1,4 +1,4 @@
-"""The MPC as a sparse QP for OSQP, set up once and updated every solve (STYLE.md 2).
+"""The MPC as a sparse QP for OSQP, set up once and updated every solve.
 
 Variables z = [x_1 .. x_N, u_0 .. u_{N-1}] with x in R^4 ([s, v, d, v_d or phi]) and
 u in R^2. Constraints, in this row order:

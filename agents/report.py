@@ -55,6 +55,10 @@ RESULTS_COLUMNS: tuple[Column, ...] = (
 """``results.md``: the README's table, counts without their intervals."""
 
 
+MAX_DIGITS = 5
+"""Significant digits of a mean at most (a spread of 1e-7 m/s is the noise of a preset)."""
+
+
 def estimate(mean: float, half: float) -> str:
     """``mean ± half`` rounded to the half-width's second significant digit; the mean to
     three significant digits where the spread is nil or unknown."""
@@ -66,6 +70,10 @@ def estimate(mean: float, half: float) -> str:
     if digits <= 0:
         scale = 10.0**-digits
         return f"{round(mean / scale) * scale:.0f} ± {round(half / scale) * scale:.0f}"
+    # No more than five significant digits of the mean: a spread below them is shown as a bound.
+    cap = max(MAX_DIGITS - 1 - math.floor(math.log10(abs(mean))), 0) if mean else digits
+    if digits > cap:
+        return f"{mean:.{cap}f} ± <{10.0**-cap:.{cap}f}"
     return f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 

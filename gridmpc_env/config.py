@@ -1,7 +1,7 @@
 """The environment's configuration: frozen dataclasses with units and defaults.
 
-The defaults are our resolution of the thesis' missing Appendix A (DESIGN.md sections
-3-4). Scenario YAMLs only override them; :meth:`EnvConfig.from_dict` validates every
+The defaults are our resolution of the thesis' missing Appendix A (docs/architecture.md,
+Parameter defaults). Scenario YAMLs only override them; :meth:`EnvConfig.from_dict` validates every
 key. The defaults themselves describe the randomized two-lane scenario.
 """
 
@@ -153,7 +153,7 @@ class LQRWeights:
 
 @dataclass(frozen=True)
 class TVModelConfig:
-    """The TV model shared by all TVs: bounds, noise and LQR weights (DESIGN.md 3-4)."""
+    """The TV model shared by all TVs: bounds, noise and LQR weights (docs/architecture.md, Parameter defaults)."""
 
     accel: tuple[float, float] = (-3.0, 2.0)
     """Bounds on the total longitudinal acceleration, u_min / u_max [m/s^2]."""

@@ -33,7 +33,7 @@ MAX_REDRAWS = 200
 
 
 class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
-    """Highway env of the thesis' scenarios (DESIGN.md section 3).
+    """Highway env of the thesis' scenarios (docs/architecture.md, Environment).
 
     Args:
         config: a full or partial config mapping (validated; unknown keys raise), or an

@@ -1,4 +1,4 @@
-"""The Dict observation in physical road-frame units (DESIGN.md section 3)."""
+"""The Dict observation in physical road-frame units (docs/architecture.md, Environment)."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 For every prediction step h, around the EV's predicted position (s_h, d_h):
 
 1. The rear column lies ``rear_margin`` behind the EV's rear, the front column
-   ``reach`` ahead of its front (DESIGN.md section 4, note 1: a front column at the
+   ``reach`` ahead of its front (docs/architecture.md, Grid details, 1: a front column at the
    full detection range is blocked by any TV ahead). The rear corners c_r1, c_r2 are
    the cells of the EV's rear-right and rear-left corners in the rear column; C_range
    is the free cells of the front column.

@@ -1,4 +1,4 @@
-"""Settings of the occupancy grid (thesis 3.1-3.2, DESIGN.md section 4)."""
+"""Settings of the occupancy grid (thesis 3.1-3.2, docs/architecture.md)."""
 
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ class GridSettings:
 
 @dataclass(frozen=True)
 class RegionSettings:
-    """Where each step's admissible region is built (thesis 3.4.2, DESIGN.md section 4 note 1)."""
+    """Where each step's admissible region is built (thesis 3.4.2; docs/architecture.md, Grid details, 1)."""
 
     rear_margin: float = 1.0
     """Rear column this far behind the EV's predicted rear [m]."""

@@ -18,6 +18,7 @@ from agents import benchmark, report
      (474.0, 750.0, "470 ± 750"),  # the mean to the spread's second digit
      (29.551, 0.153, "29.55 ± 0.15"),
      (8.7, 0.94, "8.70 ± 0.94"),
+     (29.87506114, 6.5e-7, "29.875 ± <0.001"),  # at most five significant digits
      (3.0, math.nan, "3.00"),  # one episode: no interval
      (math.nan, 1.0, "-")],
 )  # fmt: skip
@@ -68,3 +69,26 @@ def _agents(results: str) -> list[str]:
     """The agent order the committed results.md was written with."""
     names = [line.split("|")[2].strip().strip("*") for line in results.splitlines()[2:] if line.startswith("|")]
     return list(dict.fromkeys(names))
+
+
+def test_the_readme_and_docs_quote_the_committed_tables_verbatim() -> None:
+    """Every ``<!-- results: PATH -->`` block of the README and the docs is PATH's table."""
+    import re
+
+    root = Path(__file__).parents[2]
+    pages = [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+    blocks = [(page, m) for page in pages for m in re.finditer(r"<!-- results: (\S+) -->\n(.*?)<!-- /results -->",
+                                                                 page.read_text(), flags=re.S)]  # fmt: skip
+    assert blocks, "the README quotes the default suite's table"
+    for page, match in blocks:
+        source = root / match.group(1)
+        assert match.group(2).strip() == source.read_text().strip(), f"{page.name}: {match.group(1)}"
+
+
+def test_the_readme_example_runs() -> None:
+    import re
+
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
+    example = re.search(r"## A first episode\n\n```python\n(.+?)```", readme, flags=re.S)
+    assert example
+    exec(compile(example.group(1), "README example", "exec"), {})

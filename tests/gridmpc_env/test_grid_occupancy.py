@@ -112,7 +112,7 @@ def test_prediction_lane_change_moves_towards_target_within_bounds() -> None:
 
 
 def test_bog_thresholds_and_separates_the_maneuver_weights() -> None:
-    """p_th = 0.3 (DESIGN.md): the LK mean (weight 0.8) is avoided, the LC branch (0.2) is not."""
+    """p_th = 0.3 (docs/architecture.md): the LK mean (weight 0.8) is avoided, the LC branch (0.2) is not."""
     pred = _prediction([0.8, 0.2])
     window = window_around(95.0, GridSettings(range_back=20.0, range_front=20.0), 7.0)
     pog = probabilistic_grid(window, pred, np.array([5.0]), np.array([2.0]))
