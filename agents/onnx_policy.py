@@ -65,6 +65,7 @@ def export(model_path: str | Path) -> Path:
         # torch.export's exporter (the default since torch 2.9) cannot trace SB3's
         # distributions; the TorchScript exporter of SB3's guide can.
         warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)  # SB3's argument checks, constant for a trace
         torch.onnx.export(
             Deterministic(), (torch.zeros(1, *shape),), str(tmp), input_names=["observation"],
             output_names=["action"], dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}},
