@@ -23,8 +23,19 @@ Any trained model is ``sb3:<path.zip>`` (with the ``rl`` extra)."""
 SB3_PREFIX = "sb3:"
 
 
+SHIELD_PREFIX = "shield:"
+
+
 def check_agent_name(name: str) -> None:
-    """ValueError naming ``name`` unless it is an agent name or ``sb3:<path>``."""
+    """ValueError naming ``name`` unless it is an agent name, ``sb3:<path>`` or
+    ``shield:<agent>``."""
+    if name.startswith(SHIELD_PREFIX):
+        inner = name[len(SHIELD_PREFIX) :]
+        if not inner or inner.startswith(SHIELD_PREFIX) or inner in ("smpc_fmpc",):
+            raise ValueError(f"agent '{name}': shield:<agent> takes an agent without a shield of its own "
+                             "(e.g. shield:ppo, shield:idm, shield:sb3:<model.zip>)")  # fmt: skip
+        check_agent_name(inner)
+        return
     if name.startswith(SB3_PREFIX):
         if not name[len(SB3_PREFIX) :]:
             raise ValueError("agent 'sb3:' needs a model path, e.g. sb3:models/ppo_point_mass.zip")
@@ -38,8 +49,9 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
 
     Args:
         name: ``smpc`` (SMPC only), ``smpc_fmpc`` (SMPC guarded by the FMPC), ``idm``,
-            ``ppo`` / ``sac`` (the committed baselines for the env's EV model) or
-            ``sb3:<model.zip>``; a model trained for another env interface is refused.
+            ``ppo`` / ``sac`` (the committed baselines for the env's EV model),
+            ``sb3:<model.zip>`` (a model trained for another env interface is refused) or
+            ``shield:<agent>`` (any of those but smpc_fmpc, guarded by the FMPC).
         env: the env the agent will drive (it reads the road, the EV and TV models).
         config: planner settings: a name in ``configs/agents``, a YAML path, a dict of
             overrides or a :class:`PlannerSettings`; None uses ``configs/agents/<name>.yaml``.
@@ -48,6 +60,11 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     from gridmpc_env.env import unwrap
 
     check_agent_name(name)
+    if name.startswith(SHIELD_PREFIX):
+        from agents.shield import ShieldAgent
+
+        inner = name[len(SHIELD_PREFIX) :]
+        return ShieldAgent(make_agent(inner, env), env, name=name)
     if name.startswith(SB3_PREFIX):
         from agents.rl import SB3Agent
 
@@ -74,4 +91,12 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     return GridMPCAgent(base, settings, mode=name)  # type: ignore[arg-type]
 
 
-__all__ = ["AGENT_NAMES", "SB3_PREFIX", "PlannerSettings", "check_agent_name", "load_agent_config", "make_agent"]
+__all__ = [
+    "AGENT_NAMES",
+    "SB3_PREFIX",
+    "SHIELD_PREFIX",
+    "PlannerSettings",
+    "check_agent_name",
+    "load_agent_config",
+    "make_agent",
+]

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from agents import AGENT_NAMES, SB3_PREFIX, check_agent_name, replay
+from agents import AGENT_NAMES, SB3_PREFIX, SHIELD_PREFIX, check_agent_name, replay
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
 from agents.episode import run_episode
@@ -382,7 +382,7 @@ def _epilog() -> str:
         f"bound presets: {names(available('tv_bounds'))})",
         f"stock envs: {names(STOCK_IDS)} (highway-env's own traffic; options as <id>:lanes_count=3)",
         f"suites:     {names(available('benchmarks'))}",
-        f"agents:     {names(AGENT_NAMES)}, sb3:<model.zip>",
+        f"agents:     {names(AGENT_NAMES)}, sb3:<model.zip>, shield:<agent> (the FMPC guarding it)",
         "",
         "a run writes into --out: episodes.csv (one row per episode: collisions, at-fault class, monitor",
         "violations, speed, jerk, feasibility, planner ms, ...), summary.json and summary.md (per scenario",
@@ -402,7 +402,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--suite", help="a suite name in configs/benchmarks or a YAML path")
     parser.add_argument("--scenarios", help="comma-separated scenario names or YAML paths (overrides the suite)")
     parser.add_argument(
-        "--agents", help=f"comma-separated, from {', '.join(AGENT_NAMES)} or sb3:<model.zip> (overrides the suite)"
+        "--agents",
+        help=f"comma-separated, from {', '.join(AGENT_NAMES)}, sb3:<model.zip> or shield:<agent> (overrides the suite)",
     )
     parser.add_argument("--episodes", type=int, help="episodes per scenario and agent (suite's, else 5)")
     parser.add_argument("--seed", type=int, help="seed of the first episode (suite's, else 0)")
@@ -488,6 +489,9 @@ def _expand(named: Sequence[str], suite: Suite) -> tuple[list[str], dict[str, in
 
 
 def absolute_model(agent: str) -> str:
+    """The agent name with an ``sb3:`` model path made absolute (also inside ``shield:``)."""
+    if agent.startswith(SHIELD_PREFIX):
+        return SHIELD_PREFIX + absolute_model(agent[len(SHIELD_PREFIX) :])
     if agent.startswith(SB3_PREFIX):
         return SB3_PREFIX + str(Path(agent[len(SB3_PREFIX) :]).expanduser().resolve())
     return agent
@@ -495,7 +499,8 @@ def absolute_model(agent: str) -> str:
 
 def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
     """Every RL agent's model exists and was trained for every scenario's env interface."""
-    learned = [a for a in agents if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
+    inner = [a[len(SHIELD_PREFIX) :] if a.startswith(SHIELD_PREFIX) else a for a in agents]
+    learned = [a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
     if not learned:
         return
     from agents.onnx_policy import OnnxAgent

@@ -15,7 +15,8 @@ METRICS = (
     "mean_speed_error",
     "tvs_overtaken", "tv_lane_changes", "min_gap", "min_distance", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
-    "emergency_rate", "emergency_steps", "uncertified_steps", "monitor_violations", "first_violation_time",
+    "intervention_rate", "emergency_rate", "emergency_steps", "uncertified_steps", "monitor_violations",
+    "first_violation_time",
     "start_redraws", "placement_redraws",
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
 )  # fmt: skip
@@ -96,12 +97,15 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
     invariant = [s["invariant_holds"] for s in steps if s.get("invariant_holds") is not None]
     ms = np.array([s["total_ms"] for s in steps if "total_ms" in s])
     steps_n = max(len(applied), 1)
+    shielded = [bool(s["intervened"]) for s in steps if "intervened" in s]  # shield:<agent>
+    guarded = bool(smpc) or bool(shielded)  # a planner or a shield: it has a failsafe to fall back on
     out.update(
         smpc_feasible_rate=float(np.mean(smpc)) if smpc else math.nan,
         fmpc_feasible_rate=float(np.mean(fmpc)) if fmpc else math.nan,
-        failsafe_rate=float(sum(a in FALLBACKS for a in applied) / steps_n) if smpc else math.nan,
-        emergency_rate=float(applied.count("emergency") / steps_n) if smpc else math.nan,
-        emergency_steps=float(applied.count("emergency")) if smpc else math.nan,
+        failsafe_rate=float(sum(a in FALLBACKS for a in applied) / steps_n) if guarded else math.nan,
+        intervention_rate=float(np.mean(shielded)) if shielded else math.nan,
+        emergency_rate=float(applied.count("emergency") / steps_n) if guarded else math.nan,
+        emergency_steps=float(applied.count("emergency")) if guarded else math.nan,
         uncertified_steps=float(invariant.count(False)) if invariant else math.nan,
         planner_ms_p50=float(np.median(ms)) if ms.size else math.nan,
         planner_ms_p95=float(np.percentile(ms, 95)) if ms.size else math.nan,

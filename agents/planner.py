@@ -195,6 +195,49 @@ class GridMPCAgent:
         self.steps += 1
         return u
 
+    def shield(self, obs: dict[str, np.ndarray], proposed: np.ndarray) -> np.ndarray:
+        """The physical input to apply when another agent proposes ``proposed``: the same
+        certificate as SMPC + FMPC's (Fig. 3.16 with the proposal in place of the SMPC's
+        first input): applied only if an FMPC from the state it leads to ends in the
+        terminal set, else the failsafe (re-planned, stored and re-checked, or braking).
+        ``last_step_info["applied"]`` is ``agent`` where the proposal went through."""
+        t_start = time.perf_counter()
+        x0 = self.model.state_from_obs(obs["ego"])
+        tvs = obs["tvs"]
+        u0 = np.clip(np.asarray(proposed, dtype=float), self.model.u_min, self.model.u_max)
+        held = np.repeat(u0[None], self.settings.horizon_smpc, axis=0)  # the proposal held: the strips' guess
+        guess = (self.model.rollout(x0, held), held)
+        present = tvs[:, TV_COLUMN["presence"]] > 0
+        self.overtakers |= present & ~self.terminal_sets.ahead_of_front(tvs, float(x0[0]))
+        scene = self._scene(x0, tvs, guess)
+        info: dict[str, Any] = {"proposed": u0}
+        if self.steps == 0:
+            initial_guess = self.failsafe.terminal_law_rollout(x0, self.settings.horizon_fmpc)
+            initial_grids = scene.grids(initial_guess, 0)
+            initial = self.failsafe.solve(x0, initial_grids.fmpc_regions, initial_guess,
+                                          scene.obstacles(initial_grids, 0))  # fmt: skip
+            info["initial_failsafe"] = initial.feasible
+            if initial.feasible:
+                self.failsafe.store(initial.u)
+        x1 = self.model.step(x0, u0)
+        grids = scene.grids(self.failsafe.rollout(x1, 1), 1)
+        fmpc, grids = self.failsafe.certify(x0, u0, grids, scene)
+        if fmpc.feasible:
+            applied, u, certified = "agent", u0, True
+            self.failsafe.store(fmpc.u)
+        else:
+            applied, u, certified = self.failsafe.fallback(x0, scene)
+        self.certified = certified
+        u = np.clip(u, self.model.u_min, self.model.u_max)
+        info.update(applied=applied, intervened=applied != "agent", invariant_holds=certified,
+                    fmpc_feasible=fmpc.feasible, fmpc_reason=fmpc.reason, fmpc_trajectory=fmpc.x,
+                    failsafe_available=len(self.failsafe.remaining()) > 0,
+                    fmpc_regions=_regions_info(grids.fmpc_regions), fallback=self._committed(u),
+                    total_ms=(time.perf_counter() - t_start) * 1e3)  # fmt: skip
+        self.last_step_info = info
+        self.steps += 1
+        return u
+
     def _committed(self, u: np.ndarray) -> dict[str, Any]:
         """The fallback this step commits to, for the env's safety monitor: ``u`` now, the
         stored failsafe (SMPC alone: its own plan) after it, then the terminal law, which

@@ -1,0 +1,81 @@
+"""``shield:<agent>``: any agent guarded by the failsafe MPC.
+
+The agent proposes an action; it is applied only when the FMPC certifies a failsafe from
+the state it leads to, the certificate SMPC + FMPC gives its own SMPC (thesis Fig. 3.16,
+:meth:`agents.planner.GridMPCAgent.shield`); otherwise the failsafe is applied. The same
+logic as a Gymnasium wrapper (:class:`ShieldWrapper`) puts the shield in a training loop.
+``last_step_info`` (and the wrapper's ``info["shield"]``) say whether the step was an
+intervention; the runner counts them (``intervention_rate``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.settings import PlannerSettings
+
+
+def _guard(env: gym.Env, settings: PlannerSettings | None) -> Any:
+    from agents import load_agent_config
+    from agents.planner import GridMPCAgent
+    from gridmpc_env.env import unwrap
+
+    base = unwrap(env)
+    if settings is None:
+        settings = load_agent_config("smpc_fmpc", base.planner_overrides)
+    return GridMPCAgent(base, settings, mode="smpc_fmpc")
+
+
+class ShieldAgent:
+    """``inner`` behind the FMPC's certificate; speaks the same ``predict`` / ``reset``."""
+
+    def __init__(self, inner: Any, env: gym.Env, settings: PlannerSettings | None = None, name: str = "") -> None:
+        self.inner = inner
+        self.guard = _guard(env, settings)
+        self.actions = self.guard.env.actions
+        self.name = name
+        self.last_step_info: dict[str, Any] = {}
+
+    def reset(self, seed: int | None = None) -> None:
+        if hasattr(self.inner, "reset"):
+            self.inner.reset()
+        self.guard.reset(seed)
+
+    def predict(self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
+        if episode_start is not None and bool(np.asarray(episode_start).ravel()[0]):
+            self.reset()
+        action, state = self.inner.predict(observation, state, episode_start, deterministic)
+        u = self.guard.shield(observation, self.actions.to_physical(np.asarray(action, dtype=float)))
+        self.last_step_info = self.guard.last_step_info
+        return self.actions.to_normalized(u).astype(np.float32), state
+
+
+class ShieldWrapper(gym.Wrapper):
+    """The shield around an env, for training a policy with it in the loop: the action
+    the policy takes is replaced by the failsafe's where the FMPC cannot certify it;
+    ``info["shield"]`` says whether it was (``intervened``) and what was applied."""
+
+    def __init__(self, env: gym.Env, settings: PlannerSettings | None = None) -> None:
+        super().__init__(env)
+        self.guard = _guard(env, settings)
+        self._obs: dict[str, np.ndarray] | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.guard.reset(seed)
+        self._obs = obs
+        return obs, info
+
+    def step(self, action):
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        actions = self.guard.env.actions
+        u = self.guard.shield(self._obs, actions.to_physical(np.asarray(action, dtype=float)))
+        shield = {k: self.guard.last_step_info[k] for k in ("applied", "intervened", "invariant_holds")}
+        obs, reward, terminated, truncated, info = self.env.step(actions.to_normalized(u).astype(np.float32))
+        self._obs = obs
+        return obs, reward, terminated, truncated, {**info, "shield": shield}

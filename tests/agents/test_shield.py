@@ -1,0 +1,66 @@
+"""``shield:<agent>``: the FMPC guarding any agent, as an agent and as a wrapper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents import benchmark, check_agent_name, make_agent
+from agents.episode import run_episode
+from agents.shield import ShieldWrapper
+
+
+def test_the_shield_keeps_the_smpc_alone_out_of_the_collision_it_runs_into() -> None:
+    """random_two_lane seed 2: the SMPC alone runs into a TV, at fault (test_campaign).
+    Behind the shield it does not, the monitor finds nothing, and where the shield did
+    not intervene the SMPC's own action was applied."""
+    alone = run_episode("random_two_lane", "smpc", 2)
+    assert alone.crashed and alone.contact["at_fault"]
+    log = run_episode("random_two_lane", "shield:smpc", 2)
+    assert not log.crashed and all(v.safe for v in log.monitor)
+    intervened = [bool(s["intervened"]) for s in log.steps]
+    assert 0 < sum(intervened) < len(intervened)
+    for step, applied, was in zip(log.steps, log.inputs, intervened, strict=True):
+        if not was:
+            np.testing.assert_allclose(applied, step["proposed"], atol=1e-5)
+
+
+def test_the_wrapper_shields_a_reckless_policy_in_the_loop() -> None:
+    """Full throttle straight ahead behind a slower TV: the wrapper lets the policy drive
+    while the FMPC certifies it and brakes for it when not; the episode ends without a
+    collision, and info says which steps it took over."""
+    env = ShieldWrapper(gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk"))
+    env.reset(seed=0)
+    done, shield = False, []
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+        shield.append(info["shield"])
+        done = terminated or truncated
+    assert not info["crashed"]
+    assert any(s["intervened"] for s in shield) and any(not s["intervened"] for s in shield)
+    assert all(s["invariant_holds"] for s in shield)
+    with pytest.raises(RuntimeError, match="reset"):
+        ShieldWrapper(gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")).step(np.zeros(2))
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [("shield:", "takes an agent"), ("shield:smpc_fmpc", "takes an agent"), ("shield:shield:idm", "takes an agent"),
+     ("shield:nosuch", "unknown agent 'nosuch'")],
+)  # fmt: skip
+def test_bad_shield_names_are_refused(name: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        check_agent_name(name)
+
+
+def test_the_runner_reports_the_intervention_rate(tmp_path: Path) -> None:
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "shield:idm,idm", "--episodes", "1", "--no-plots",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    rows = {r["agent"]: r for r in benchmark.read_rows(tmp_path / "episodes.csv")}
+    assert 0.0 <= float(rows["shield:idm"]["intervention_rate"]) <= 1.0 and rows["idm"]["intervention_rate"] == "nan"
+    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
+    assert make_agent("shield:ppo", env).inner.name.startswith("ppo:")
