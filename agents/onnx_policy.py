@@ -25,10 +25,10 @@ import gymnasium as gym
 import numpy as np
 
 from agents.atomic import atomic_path, write_text_atomic
-from agents.rl import ModelError, check_model, manifest_path, read_manifest
+from agents.rl import ModelError, check_model, manifest_path, observation_kind, read_manifest
 from gridmpc_env.env import unwrap
 from gridmpc_env.observation import validate_observation
-from gridmpc_env.wrappers import RLObservation
+from gridmpc_env.wrappers import rl_observation
 
 OPSET = 17
 
@@ -88,7 +88,7 @@ def export(model_path: str | Path) -> Path:
 
 class OnnxAgent:
     """An exported policy behind the agent API (``predict(obs)`` on the Dict observation):
-    the same :class:`RLObservation` features and deterministic action as :class:`SB3Agent`."""
+    the same RL observation and deterministic action as :class:`SB3Agent`."""
 
     def __init__(self, model_path: str | Path, env: gym.Env) -> None:
         path = onnx_path(model_path)
@@ -109,7 +109,7 @@ class OnnxAgent:
         options.intra_op_num_threads = 1  # one observation per call: threads only add overhead
         options.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-        self.features = RLObservation(env)
+        self.features = rl_observation(env, observation_kind(self.manifest))
         self._space = unwrap(env).observer.space()
         width = self.session.get_inputs()[0].shape[-1]
         shape = self.features.observation_space.shape

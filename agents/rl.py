@@ -25,7 +25,7 @@ import numpy as np
 
 from gridmpc_env.env import unwrap
 from gridmpc_env.observation import validate_observation
-from gridmpc_env.wrappers import RLObservation
+from gridmpc_env.wrappers import ROAD_NEAREST, RLObservation, RoadObservation, rl_observation
 
 ALGORITHMS = ("ppo", "sac")
 """SB3 algorithms the trainer and the runner know."""
@@ -37,10 +37,23 @@ class ModelError(ValueError):
     """A model file that is missing, unreadable, or made for another env interface."""
 
 
-def interface(env: gym.Env) -> dict[str, Any]:
-    """What a policy depends on: observation layout, EV model and bounds, lanes, dt."""
+def interface(env: gym.Env, kind: str = "slots") -> dict[str, Any]:
+    """What a policy depends on: observation layout, EV model and bounds, dt; with the
+    ``slots`` observation also the lanes (its features place TVs on the road's d), with
+    ``road`` not (its features are lane-relative)."""
     base = unwrap(env)
     cfg = base.config
+    if kind == "road":
+        shape = RoadObservation(env).observation_space.shape
+        assert shape is not None
+        return {
+            "observation": f"RoadObservation(flat, {shape[0]} features, nearest={ROAD_NEAREST})",
+            "action": f"Box(-1, 1, (2,)) -> {base.actions.names} in [{base.actions.low.tolist()}, "
+            f"{base.actions.high.tolist()}]",
+            "ego_model": cfg.ego.model,
+            "reference_speed": cfg.ego.reference_speed,
+            "dt": cfg.dt,
+        }
     shape = RLObservation(env).observation_space.shape
     assert shape is not None
     return {
@@ -55,9 +68,9 @@ def interface(env: gym.Env) -> dict[str, Any]:
     }
 
 
-def interface_digest(env: gym.Env) -> str:
+def interface_digest(env: gym.Env, kind: str = "slots") -> str:
     """Short SHA-256 of :func:`interface` (stable across runs and machines)."""
-    return _digest(interface(env))
+    return _digest(interface(env, kind))
 
 
 def _digest(fields: dict[str, Any]) -> str:
@@ -118,13 +131,18 @@ def read_manifest(model_path: Path) -> dict[str, Any]:
     return manifest
 
 
+def observation_kind(manifest: dict[str, Any]) -> str:
+    """The RL observation a model was trained on (``slots`` for models from before ``road``)."""
+    return str(manifest.get("observation_kind", "slots"))
+
+
 def check_model(model_path: str | Path, env: gym.Env) -> dict[str, Any]:
     """The manifest of ``model_path`` if it was trained for ``env``'s interface, else ModelError."""
     path = Path(model_path)
     if not path.is_file():
         raise ModelError(f"model file not found: {path}")
     manifest = read_manifest(path)
-    ours = interface(env)
+    ours = interface(env, observation_kind(manifest))
     digest = _digest(ours)
     if manifest["interface_digest"] != digest:
         theirs = manifest.get("interface", {})
@@ -158,7 +176,7 @@ class SB3Agent:
 
     def __init__(self, model_path: str | Path, env: gym.Env, torch_threads: int | None = 1) -> None:
         self.manifest = check_model(model_path, env)
-        self.features = RLObservation(env)
+        self.features = rl_observation(env, observation_kind(self.manifest))
         self._space = unwrap(env).observer.space()
         algo = self.manifest["algo"]
         import torch

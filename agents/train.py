@@ -1,4 +1,5 @@
-"""``gridmpc-train``: train a PPO or SAC baseline on a scenario through RLObservation.
+"""``gridmpc-train``: train a PPO or SAC baseline on a scenario through an RL observation
+(``--observation road``, the default, or ``slots``, the committed baselines').
 
 Vectorized training envs, a periodic deterministic evaluation on fixed held-out seeds
 (return, collision and off-road rate, mean speed) that keeps the best checkpoint, a
@@ -29,7 +30,7 @@ import gridmpc_env
 from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
 from agents.rl import ALGORITHMS, interface, interface_digest, manifest_path, versions
-from gridmpc_env.wrappers import RLObservation
+from gridmpc_env.wrappers import OBSERVATIONS, rl_observation
 
 EVAL_SEED = 100_000
 """Evaluation episodes use seeds EVAL_SEED + i: disjoint from the benchmark's (0, 1, ...)."""
@@ -55,8 +56,9 @@ class UserError(ValueError):
     """Bad input: one line, exit code 2, no traceback."""
 
 
-def make_env(scenario: str) -> gym.Env:
-    return RLObservation(gridmpc_env.make_env(scenario))
+def make_env(scenario: str, observation: str = "road") -> gym.Env:
+    """The scenario's env behind the RL observation ``observation`` (``wrappers.OBSERVATIONS``)."""
+    return rl_observation(gridmpc_env.make_env(scenario), observation)
 
 
 def evaluate(model: Any, env: gym.Env, episodes: int) -> dict[str, float]:
@@ -111,7 +113,7 @@ def plot_learning_curve(history: list[dict[str, float]], path: Path, title: str)
 
 def train(
     algo: str, scenario: str, timesteps: int, seed: int, out: Path, eval_freq: int = 50_000, eval_episodes: int = 10,
-    threads: int = 1, progress: bool = False, command: str = "",
+    threads: int = 1, progress: bool = False, command: str = "", observation: str = "road",
 ) -> dict[str, Any]:  # fmt: skip
     """Train, keep the best evaluated checkpoint at ``out`` and write its manifest and curve."""
     import torch
@@ -122,8 +124,9 @@ def train(
     torch.set_num_threads(threads)
     params = dict(HYPERPARAMETERS[algo])
     n_envs = params.pop("n_envs")
-    vec_env = make_vec_env(make_env, n_envs=n_envs, seed=seed, env_kwargs={"scenario": scenario})
-    eval_env = make_env(scenario)
+    vec_env = make_vec_env(make_env, n_envs=n_envs, seed=seed, env_kwargs={"scenario": scenario,
+                                                                           "observation": observation})  # fmt: skip
+    eval_env = make_env(scenario, observation)
     cls = {"ppo": PPO, "sac": SAC}[algo]
     model = cls("MlpPolicy", vec_env, seed=seed, device="cpu", verbose=0, **params)
     history: list[dict[str, float]] = []
@@ -180,8 +183,9 @@ def train(
             "every_timesteps": eval_freq,
             "history": history,
         },
-        "interface": interface(eval_env),
-        "interface_digest": interface_digest(eval_env),
+        "observation_kind": observation,
+        "interface": interface(eval_env, observation),
+        "interface_digest": interface_digest(eval_env, observation),
         "observation_space": str(eval_env.observation_space),
         "action_space": str(eval_env.action_space),
         "versions": versions(),
@@ -209,6 +213,10 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--eval-episodes", type=int, default=10,
                         help="episodes per evaluation (default: %(default)s)")  # fmt: skip
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default: %(default)s)")
+    parser.add_argument("--observation", default="road", choices=sorted(OBSERVATIONS),
+                        help="RL observation: road (the same on any road: lane-relative, the nearest TVs) or "
+                        "slots (the committed baselines': per observation slot, road-absolute d) "
+                        "(default: %(default)s)")  # fmt: skip
     return parser.parse_args(argv)
 
 
@@ -242,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "gridmpc-train " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
     manifest = train(
         args.algo, args.scenario, args.timesteps, args.seed, out, args.eval_freq, args.eval_episodes, args.threads,
-        progress=True, command=command,
+        progress=True, command=command, observation=args.observation,
     )  # fmt: skip
     best = manifest["best"]
     print(

@@ -109,3 +109,68 @@ class RLObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray
         if self.as_dict:
             return {"vehicles": vehicles, "occupancy": grid}
         return np.concatenate([vehicles, grid.ravel()])
+
+
+ROAD_NEAREST = 8
+"""TVs the road observation describes: the nearest, by gap along the road plus two metres
+per metre across it (a car beside counts before one far ahead in the lane)."""
+ROAD_EGO_FEATURES = 8
+ROAD_TV_FEATURES = 6
+
+
+class RoadObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray]]):
+    """Normalized features that do not depend on the road: the same length and meaning on
+    2, 3 or 4 lanes, straight or curved, in our traffic or highway-env's.
+
+    EV [v_s / v_ref - 1, v_d, heading / 0.1 rad, offset from its lane's centre / lane width,
+    lanes to its left / 2 and to its right / 2 (capped at 2: a third lane over does not
+    change the next move), road curvature at the EV and CURVATURE_PREVIEW ahead /
+    CURVATURE_SCALE]; then the ROAD_NEAREST nearest TVs, nearest first, each [presence,
+    ds / detection range, dv_s / 10 m/s, dd / lane width, v_d, p_LC] (absent: zeros).
+    Lane-relative positions replace the road-absolute d of :class:`RLObservation`, the
+    nearest TVs its fixed observation slots.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        base = unwrap(env)
+        self._v_ref = base.config.ego.reference_speed
+        self._geometry = base.geometry
+        self._lane_width = base.geometry.lane_width
+        self._range = base.config.observation.grid.range_front
+        self._curvature = base.geometry.curvature
+        n = ROAD_EGO_FEATURES + ROAD_TV_FEATURES * ROAD_NEAREST
+        self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(n,), dtype=np.float32)
+
+    def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        s, d, v_s, v_d, _, heading = observation["ego"].astype(float)
+        geometry = self._geometry
+        lane = int(geometry.lane_index(d))
+        centre = float(geometry.lane_centre(lane))
+        left, right = geometry.lanes - 1 - lane, lane  # d grows to the left
+        ego = [v_s / self._v_ref - 1.0, v_d, heading / 0.1, (d - centre) / self._lane_width,
+               min(left, 2) / 2.0, min(right, 2) / 2.0,
+               float(self._curvature(s)) / CURVATURE_SCALE,
+               float(self._curvature(s + CURVATURE_PREVIEW)) / CURVATURE_SCALE]  # fmt: skip
+        tvs = observation["tvs"].astype(float)
+        tvs = tvs[tvs[:, TV_COLUMN["presence"]] > 0]
+        ds, dd = tvs[:, TV_COLUMN["s"]] - s, tvs[:, TV_COLUMN["d"]] - d
+        nearest = np.argsort(np.abs(ds) + 2.0 * np.abs(dd), kind="stable")[:ROAD_NEAREST]
+        rows = np.zeros((ROAD_NEAREST, ROAD_TV_FEATURES))
+        for k, i in enumerate(nearest):
+            rows[k] = [1.0, ds[i] / self._range, (tvs[i, TV_COLUMN["v_s"]] - v_s) / 10.0, dd[i] / self._lane_width,
+                       tvs[i, TV_COLUMN["v_d"]], tvs[i, TV_COLUMN["p_lc"]]]  # fmt: skip
+        features = np.concatenate([ego, rows.ravel()])
+        return np.clip(features, -FEATURE_CLIP, FEATURE_CLIP).astype(np.float32)
+
+
+OBSERVATIONS = {"slots": RLObservation, "road": RoadObservation}
+"""The RL observations by name: ``slots`` (one per observation slot, the road's lanes in
+its d; the committed baselines') and ``road`` (the same on any road)."""
+
+
+def rl_observation(env: gym.Env, kind: str = "slots") -> gym.ObservationWrapper:
+    """``env`` behind the RL observation ``kind`` (:data:`OBSERVATIONS`)."""
+    if kind not in OBSERVATIONS:
+        raise ValueError(f"unknown RL observation '{kind}' (available: {', '.join(OBSERVATIONS)})")
+    return OBSERVATIONS[kind](env)

@@ -12,6 +12,7 @@ import pytest
 
 from agents import benchmark, make_agent, train
 from agents.rl import ModelError, check_model, interface_digest
+from gridmpc_env.env import unwrap
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def tiny_model(tmp_path_factory) -> Path:
 def test_train_writes_model_manifest_and_curve(tiny_model: Path) -> None:
     manifest = json.loads(tiny_model.with_suffix(".json").read_text())
     env = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
-    assert manifest["interface_digest"] == interface_digest(env)
+    assert manifest["interface_digest"] == interface_digest(env, "road") and manifest["observation_kind"] == "road"
     assert manifest["algo"] == "ppo" and manifest["seed"] == 1 and manifest["timesteps"] >= 64
     assert manifest["command"].startswith("gridmpc-train --algo ppo")
     assert {"stable-baselines3", "torch", "gymnasium", "highway-env"} <= set(manifest["versions"])
@@ -188,3 +189,45 @@ def test_a_tampered_onnx_file_is_refused(tmp_path: Path) -> None:
     (tmp_path / "m.onnx").unlink()
     with pytest.raises(ModelError, match="ONNX policy not found"):
         OnnxAgent(tmp_path / "m.zip", env)
+
+
+def test_the_road_observation_is_the_same_on_any_road() -> None:
+    """2, 3 and 4 lanes, straight and curved, our traffic and highway-env's: the same
+    features, lane-relative (the EV centred in its lane reads 0 offset)."""
+    from gridmpc_env.registration import make_env
+    from gridmpc_env.wrappers import RoadObservation
+
+    shapes = set()
+    for scenario, config in [("random_two_lane", None), ("random_two_lane", {"road": {"lanes": 4}}),
+                             ("random_curved_bicycle", None), ("highway-fast-v0:lanes_count=3", None)]:  # fmt: skip
+        env = RoadObservation(make_env(scenario, config))
+        obs, _ = env.reset(seed=3)
+        assert env.observation_space.contains(obs)
+        shapes.add(obs.shape)
+        lanes = unwrap(env).geometry.lanes
+        left, right = obs[4] * 2, obs[5] * 2
+        assert left + right == min(lanes - 1, 2) or (left == 2 or right == 2)
+        env.close()
+    assert len(shapes) == 1
+
+
+def test_a_road_observation_model_drives_any_lane_count(tiny_model: Path) -> None:
+    """The tiny model was trained on 2 straight lanes with the road observation: it loads
+    and drives on 4 lanes and on 3 curved ones; a slots model is refused there, and on a
+    bicycle EV (highway-env's traffic) the error names the EV model."""
+    from gridmpc_env.registration import make_env
+
+    for config in (
+        {"road": {"lanes": 4}},
+        {"road": {"lanes": 3, "curvature": 0.002, "length": 1500.0, "curve_start": 200.0}},
+    ):
+        env = make_env("random_two_lane", config)
+        agent = make_agent(f"sb3:{tiny_model}", env)
+        obs, _ = env.reset(seed=0)
+        for _ in range(5):
+            action, _ = agent.predict(obs)
+            obs, *_ = env.step(action)
+    with pytest.raises(ModelError, match="another env interface"):
+        make_agent("ppo", make_env("random_two_lane", {"road": {"lanes": 4}}))
+    with pytest.raises(ModelError, match="ego_model: model 'point_mass' vs env 'bicycle'"):
+        make_agent(f"sb3:{tiny_model}", make_env("highway-fast-v0:lanes_count=3"))
