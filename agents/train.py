@@ -30,6 +30,8 @@ import gridmpc_env
 from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
 from agents.rl import ALGORITHMS, interface, interface_digest, manifest_path, versions
+from gridmpc_env.families import is_family
+from gridmpc_env.mixture import EGO_MODELS, FamilyMixture
 from gridmpc_env.wrappers import OBSERVATIONS, rl_observation
 
 EVAL_SEED = 100_000
@@ -56,8 +58,15 @@ class UserError(ValueError):
     """Bad input: one line, exit code 2, no traceback."""
 
 
-def make_env(scenario: str, observation: str = "road") -> gym.Env:
-    """The scenario's env behind the RL observation ``observation`` (``wrappers.OBSERVATIONS``)."""
+def make_env(scenario: str, observation: str = "road", ego_model: str = "point_mass") -> gym.Env:
+    """The scenario's env behind the RL observation ``observation`` (``wrappers.OBSERVATIONS``).
+    A comma-separated list of families (``family:safety,family:cut_in,...``) is their
+    mixture at ``ego_model`` (:class:`gridmpc_env.mixture.FamilyMixture`), which needs the
+    ``road`` observation: its lanes change from episode to episode."""
+    if is_family(scenario.split(",")[0]):
+        if observation != "road":
+            raise ValueError(f"a mixture of families needs --observation road (its roads vary), got '{observation}'")
+        return rl_observation(FamilyMixture(scenario.split(","), ego_model), observation)
     return rl_observation(gridmpc_env.make_env(scenario), observation)
 
 
@@ -114,6 +123,7 @@ def plot_learning_curve(history: list[dict[str, float]], path: Path, title: str)
 def train(
     algo: str, scenario: str, timesteps: int, seed: int, out: Path, eval_freq: int = 50_000, eval_episodes: int = 10,
     threads: int = 1, progress: bool = False, command: str = "", observation: str = "road",
+    ego_model: str = "point_mass",
 ) -> dict[str, Any]:  # fmt: skip
     """Train, keep the best evaluated checkpoint at ``out`` and write its manifest and curve."""
     import torch
@@ -124,9 +134,9 @@ def train(
     torch.set_num_threads(threads)
     params = dict(HYPERPARAMETERS[algo])
     n_envs = params.pop("n_envs")
-    vec_env = make_vec_env(make_env, n_envs=n_envs, seed=seed, env_kwargs={"scenario": scenario,
-                                                                           "observation": observation})  # fmt: skip
-    eval_env = make_env(scenario, observation)
+    kwargs = {"scenario": scenario, "observation": observation, "ego_model": ego_model}
+    vec_env = make_vec_env(make_env, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
+    eval_env = make_env(**kwargs)
     cls = {"ppo": PPO, "sac": SAC}[algo]
     model = cls("MlpPolicy", vec_env, seed=seed, device="cpu", verbose=0, **params)
     history: list[dict[str, float]] = []
@@ -202,7 +212,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description="Train a PPO or SAC baseline on a gridmpc scenario.")
     parser.add_argument("--algo", required=True, help=f"algorithm, one of {', '.join(ALGORITHMS)} (required)")
     parser.add_argument("--scenario", default="random_two_lane",
-                        help="scenario preset name or YAML path (default: %(default)s)")  # fmt: skip
+                        help="scenario preset name or YAML path, or a comma-separated list of families (their "
+                        "mixture at --ego-model) (default: %(default)s)")  # fmt: skip
     parser.add_argument("--timesteps", type=int, required=True, help="training budget in env steps (required)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the training envs and the policy; evaluation "
                         "uses fixed held-out seeds (default: %(default)s)")  # fmt: skip
@@ -213,6 +224,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--eval-episodes", type=int, default=10,
                         help="episodes per evaluation (default: %(default)s)")  # fmt: skip
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default: %(default)s)")
+    parser.add_argument("--ego-model", default="point_mass", choices=EGO_MODELS,
+                        help="EV model of a mixture of families (default: %(default)s)")  # fmt: skip
     parser.add_argument("--observation", default="road", choices=sorted(OBSERVATIONS),
                         help="RL observation: road (the same on any road: lane-relative, the nearest TVs) or "
                         "slots (the committed baselines': per observation slot, road-absolute d) "
@@ -226,7 +239,10 @@ def _validate(args: argparse.Namespace) -> Path:
     for name in ("timesteps", "eval_freq", "eval_episodes", "threads"):
         if getattr(args, name) <= 0:
             raise UserError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
-    gridmpc_env.check_scenario(args.scenario)  # a ConfigError names the problem
+    if is_family(args.scenario.split(",")[0]):
+        make_env(args.scenario, args.observation, args.ego_model).close()  # a ConfigError names the problem
+    else:
+        gridmpc_env.check_scenario(args.scenario)  # a ConfigError names the problem
     out = Path(args.out)
     if out.suffix != ".zip":
         raise UserError(f"--out must end in .zip, got '{out}'")
@@ -250,7 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "gridmpc-train " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
     manifest = train(
         args.algo, args.scenario, args.timesteps, args.seed, out, args.eval_freq, args.eval_episodes, args.threads,
-        progress=True, command=command, observation=args.observation,
+        progress=True, command=command, observation=args.observation, ego_model=args.ego_model,
     )  # fmt: skip
     best = manifest["best"]
     print(

@@ -133,32 +133,29 @@ class RoadObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarr
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
-        base = unwrap(env)
-        self._v_ref = base.config.ego.reference_speed
-        self._geometry = base.geometry
-        self._lane_width = base.geometry.lane_width
-        self._range = base.config.observation.grid.range_front
-        self._curvature = base.geometry.curvature
+        unwrap(env)  # a gridmpc env underneath (read anew per step: a FamilyMixture rebuilds it)
         n = ROAD_EGO_FEATURES + ROAD_TV_FEATURES * ROAD_NEAREST
         self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, shape=(n,), dtype=np.float32)
 
     def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        base = unwrap(self.env)
+        geometry, lane_width = base.geometry, base.geometry.lane_width
+        v_ref, detection = base.config.ego.reference_speed, base.config.observation.grid.range_front
         s, d, v_s, v_d, _, heading = observation["ego"].astype(float)
-        geometry = self._geometry
         lane = int(geometry.lane_index(d))
         centre = float(geometry.lane_centre(lane))
         left, right = geometry.lanes - 1 - lane, lane  # d grows to the left
-        ego = [v_s / self._v_ref - 1.0, v_d, heading / 0.1, (d - centre) / self._lane_width,
+        ego = [v_s / v_ref - 1.0, v_d, heading / 0.1, (d - centre) / lane_width,
                min(left, 2) / 2.0, min(right, 2) / 2.0,
-               float(self._curvature(s)) / CURVATURE_SCALE,
-               float(self._curvature(s + CURVATURE_PREVIEW)) / CURVATURE_SCALE]  # fmt: skip
+               float(geometry.curvature(s)) / CURVATURE_SCALE,
+               float(geometry.curvature(s + CURVATURE_PREVIEW)) / CURVATURE_SCALE]  # fmt: skip
         tvs = observation["tvs"].astype(float)
         tvs = tvs[tvs[:, TV_COLUMN["presence"]] > 0]
         ds, dd = tvs[:, TV_COLUMN["s"]] - s, tvs[:, TV_COLUMN["d"]] - d
         nearest = np.argsort(np.abs(ds) + 2.0 * np.abs(dd), kind="stable")[:ROAD_NEAREST]
         rows = np.zeros((ROAD_NEAREST, ROAD_TV_FEATURES))
         for k, i in enumerate(nearest):
-            rows[k] = [1.0, ds[i] / self._range, (tvs[i, TV_COLUMN["v_s"]] - v_s) / 10.0, dd[i] / self._lane_width,
+            rows[k] = [1.0, ds[i] / detection, (tvs[i, TV_COLUMN["v_s"]] - v_s) / 10.0, dd[i] / lane_width,
                        tvs[i, TV_COLUMN["v_d"]], tvs[i, TV_COLUMN["p_lc"]]]  # fmt: skip
         features = np.concatenate([ego, rows.ravel()])
         return np.clip(features, -FEATURE_CLIP, FEATURE_CLIP).astype(np.float32)

@@ -231,3 +231,17 @@ def test_a_road_observation_model_drives_any_lane_count(tiny_model: Path) -> Non
         make_agent("ppo", make_env("random_two_lane", {"road": {"lanes": 4}}))
     with pytest.raises(ModelError, match="ego_model: model 'point_mass' vs env 'bicycle'"):
         make_agent(f"sb3:{tiny_model}", make_env("highway-fast-v0:lanes_count=3"))
+
+
+def test_a_model_trains_on_a_mixture_of_families_and_drives_any_of_them(tmp_path: Path) -> None:
+    out = tmp_path / "ppo_mix.zip"
+    argv = ["--algo", "ppo", "--scenario", "family:safety,family:cut_in", "--timesteps", "64", "--seed", "2",
+            "--eval-freq", "64", "--eval-episodes", "1", "--out", str(out)]  # fmt: skip
+    assert train.main(argv) == 0
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    assert manifest["observation_kind"] == "road" and manifest["interface"]["ego_model"] == "point_mass"
+    from gridmpc_env.registration import make_env
+
+    for lanes in (2, 3, 4):
+        make_agent(f"sb3:{out}", make_env("random_two_lane", {"road": {"lanes": lanes}}))
+    assert train.main([*argv[:-1], str(tmp_path / "x.zip"), "--observation", "slots"]) == 2
