@@ -25,9 +25,8 @@ import gymnasium as gym
 import numpy as np
 
 from agents.atomic import atomic_path, write_text_atomic
-from agents.rl import ModelError, check_model, manifest_path, observation_kind, read_manifest
+from agents.rl import ModelError, PolicyAgent, check_model, manifest_path, observation_kind, read_manifest
 from gridmpc_env.env import unwrap
-from gridmpc_env.observation import validate_observation
 from gridmpc_env.wrappers import rl_observation
 
 OPSET = 17
@@ -86,7 +85,7 @@ def export(model_path: str | Path) -> Path:
     return out
 
 
-class OnnxAgent:
+class OnnxAgent(PolicyAgent):
     """An exported policy behind the agent API (``predict(obs)`` on the Dict observation):
     the same RL observation and deterministic action as :class:`SB3Agent`."""
 
@@ -120,16 +119,9 @@ class OnnxAgent:
         self.name = f"{self.manifest['algo']}:{path.name}"
         self.last_step_info: dict[str, Any] = {}
 
-    def reset(self) -> None:
-        """Nothing to reset: the policies are feed-forward."""
-
-    def predict(
-        self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, None]:  # fmt: skip
-        validate_observation(observation, self._space)
-        features = np.asarray(self.features.observation(observation), dtype=np.float32)[None]
-        return self.act(features)[0], None
+    def action(self, features: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The exported policy is the deterministic one."""
+        return self.act(np.asarray(features, dtype=np.float32)[None])[0]
 
     def act(self, features: np.ndarray) -> np.ndarray:
         """Actions for a batch of feature rows (n, width), post-processed as SB3's predict."""

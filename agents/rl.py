@@ -43,28 +43,24 @@ def interface(env: gym.Env, kind: str = "slots") -> dict[str, Any]:
     ``road`` not (its features are lane-relative)."""
     base = unwrap(env)
     cfg = base.config
+    common = {
+        "action": f"Box(-1, 1, (2,)) -> {base.actions.names} in [{base.actions.low.tolist()}, "
+        f"{base.actions.high.tolist()}]",
+        "ego_model": cfg.ego.model,
+        "reference_speed": cfg.ego.reference_speed,
+        "dt": cfg.dt,
+    }
     if kind == "road":
         shape = RoadObservation(env).observation_space.shape
         assert shape is not None
-        return {
-            "observation": f"RoadObservation(flat, {shape[0]} features, nearest={ROAD_NEAREST})",
-            "action": f"Box(-1, 1, (2,)) -> {base.actions.names} in [{base.actions.low.tolist()}, "
-            f"{base.actions.high.tolist()}]",
-            "ego_model": cfg.ego.model,
-            "reference_speed": cfg.ego.reference_speed,
-            "dt": cfg.dt,
-        }
+        return {"observation": f"RoadObservation(flat, {shape[0]} features, nearest={ROAD_NEAREST})", **common}
     shape = RLObservation(env).observation_space.shape
     assert shape is not None
     return {
         "observation": f"RLObservation(flat, {shape[0]} features, max_tvs={cfg.observation.max_tvs})",
-        "action": f"Box(-1, 1, (2,)) -> {base.actions.names} in [{base.actions.low.tolist()}, "
-        f"{base.actions.high.tolist()}]",
-        "ego_model": cfg.ego.model,
+        **common,
         "lanes": base.geometry.lanes,
         "lane_width": base.geometry.lane_width,
-        "reference_speed": cfg.ego.reference_speed,
-        "dt": cfg.dt,
     }
 
 
@@ -166,7 +162,29 @@ def _load_model(path: str, algo: str, mtime_ns: int) -> Any:
     return cls.load(path, device="cpu")
 
 
-class SB3Agent:
+class PolicyAgent:
+    """The agent API of a feed-forward policy on the RL features (``features``, the
+    wrapper it was trained behind): ``predict(obs)`` on the Dict observation, ``reset()``
+    a no-op. Subclasses give :meth:`action` of one feature row."""
+
+    features: Any
+    _space: Any
+
+    def reset(self) -> None:
+        """Nothing to reset: the policies are feed-forward."""
+
+    def predict(
+        self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:  # fmt: skip
+        validate_observation(observation, self._space)
+        return self.action(self.features.observation(observation), deterministic), None
+
+    def action(self, features: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        raise NotImplementedError
+
+
+class SB3Agent(PolicyAgent):
     """A trained SB3 policy behind the agent API (``predict(obs)`` on the Dict observation).
 
     The Dict observation goes through the same :class:`RLObservation` the policy was
@@ -200,14 +218,6 @@ class SB3Agent:
         self.name = f"{algo}:{Path(model_path).name}"
         self.last_step_info: dict[str, Any] = {}
 
-    def reset(self) -> None:
-        """Nothing to reset: the policies are feed-forward."""
-
-    def predict(
-        self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, None]:  # fmt: skip
-        validate_observation(observation, self._space)
-        features = self.features.observation(observation)
+    def action(self, features: np.ndarray, deterministic: bool = True) -> np.ndarray:
         action, _ = self.model.predict(features, deterministic=deterministic)
-        return np.asarray(action, dtype=float), None
+        return np.asarray(action, dtype=float)
