@@ -507,21 +507,26 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
     from agents.rl import ModelError, SB3Agent, baseline_path
 
     for scenario in scenarios:
+        # A family draws its EV model and lanes per episode: a policy must fit each EV model
+        # it draws at its fewest and most lanes (a lane-relative observation fits them all).
+        cases: list[tuple[str, str, dict[str, Any] | None]]
         if is_family(scenario):
-            raise UserError(
-                f"agent '{learned[0]}' cannot drive '{scenario}': a family varies the env interface "
-                "(lanes, EV model) between episodes, and a trained policy fits one"
-            )
-        env = make_env(scenario)
-        for agent in learned:
-            try:  # each checks the manifest's digest, then the loaded model's spaces
-                if agent.startswith(SB3_PREFIX):
-                    SB3Agent(Path(agent[len(SB3_PREFIX) :]).expanduser(), env)
-                else:
-                    OnnxAgent(baseline_path(agent, env), env)
-            except ModelError as err:
-                raise UserError(f"agent '{agent}' on scenario '{scenario}': {err}") from None
-        env.close()
+            family = load_family(scenario)
+            cases = [(f" ({model} EV, {lanes} lanes)", family.base, overrides)
+                     for model, lanes, overrides in family.extremes()]  # fmt: skip
+        else:
+            cases = [("", scenario, None)]
+        for where, name, overrides in cases:
+            env = make_env(name, overrides)
+            for agent in learned:
+                try:  # each checks the manifest's digest, then the loaded model's spaces
+                    if agent.startswith(SB3_PREFIX):
+                        SB3Agent(Path(agent[len(SB3_PREFIX) :]).expanduser(), env)
+                    else:
+                        OnnxAgent(baseline_path(agent, env), env)
+                except ModelError as err:
+                    raise UserError(f"agent '{agent}' on scenario '{scenario}'{where}: {err}") from None
+            env.close()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -134,6 +134,13 @@ class ScenarioFamily:
             overrides = deep_merge(overrides, load_tv_bounds(bounds))
         return overrides
 
+    def extremes(self) -> list[tuple[str, int, dict[str, Any]]]:
+        """(EV model, lanes, env overrides) of every EV model the family draws at its fewest
+        and most lanes, on a straight road: the env interfaces a policy must fit to drive it."""
+        lanes_range = sorted({self.lanes[0], self.lanes[1]})
+        return [(model, lanes, self._overrides(lanes, model, 0, None, None))
+                for model in dict.fromkeys(self.ego_models) for lanes in lanes_range]  # fmt: skip
+
     def _overrides(self, lanes: int, model: str, ev_lane: int, count: int | None, behaviour: str | None,
                    ) -> dict[str, Any]:  # fmt: skip
         lane_width = float(load_scenario(self.base)["road"]["lane_width"])
