@@ -136,6 +136,7 @@ def test_the_runner_drives_stock_scenarios(tmp_path: Path) -> None:
     assert {r["status"] for r in rows} == {"ok"} and len(rows) == 4
     assert {r["lanes"] for r in rows} == {"3", "2"} and {r["ego_model"] for r in rows} == {"bicycle"}
     assert all(float(r["mean_speed"]) > 10 for r in rows)
+    assert {r["collision_at_fault"] for r in rows} == {"nan"}  # highway-env's traffic cannot classify a contact
 
 
 def test_the_adapter_pays_our_reward_and_keeps_highway_envs_in_the_info() -> None:
