@@ -36,6 +36,7 @@ SUMMARY_COLUMNS: tuple[Column, ...] = (
     ("min TTC [s]", "min_ttc", "estimate"),
     ("RMS jerk [m/s^3]", "rms_jerk", "estimate"),
     ("failsafe steps [%]", "failsafe_rate", "share"),
+    ("shield took over [%]", "intervention_rate", "share"),
     ("emergency steps [%]", "emergency_rate", "share"),
     ("planner p50 [ms]", "planner_ms_p50", "estimate"),
 )
