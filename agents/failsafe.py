@@ -41,11 +41,11 @@ STANDSTILL = 0.1
 state of fail-safe planning (nuPlan never blames a stopped ego) [m/s]: the terminal law
 holds it there without a re-check the grid's cells could refuse a car stopped close behind."""
 LANE_SLACK = 0.15
+"""The in-lane failsafe keeps the EV's body this far inside its lane's lines [m] (the
+bicycle's heading widens its footprint across the road by a few centimetres)."""
 LANE_MARGIN = 0.05
 """How far inside its lane's lines the body must be for the in-lane failsafe to leave out
 the TVs behind it [m] (the body's turn between two samples)."""
-"""The in-lane failsafe keeps the EV's body this far inside its lane's lines [m] (the
-bicycle's heading widens its footprint across the road by a few centimetres)."""
 Trajectory = tuple[np.ndarray, np.ndarray]
 """States (N + 1, 4) and inputs (N, 2)."""
 
@@ -192,7 +192,7 @@ class Failsafe:
         if not self.settings.responsible_followers or entry is None:
             return False
         first, _ = entry
-        grids = scene.grids((states, inputs), 0, self.behind(scene, first + 1 if first > 0 else 0))
+        grids = scene.grids((states, inputs), 0, self.behind(scene, first))
         terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))  # lane_entry: in the lane
         return self.fmpc.verify(x0, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == ""
 
@@ -214,7 +214,7 @@ class Failsafe:
             if entry is None:
                 continue  # its lateral bounds cannot bring the body into this lane in time
             first, band = entry
-            skip = self.behind(scene, first + 1 if first > 0 else 0)  # held up to the entry, inclusive
+            skip = self.behind(scene, first)
             for attempt in range(2):
                 grids = scene.grids(guess, offset, skip)
                 obstacles = scene.obstacles(grids, offset)
@@ -273,7 +273,7 @@ class Failsafe:
         first = entry[0]
         if first + 1 <= terminal.lane_from:
             return True  # the regions it was solved on held them that long
-        grids = scene.grids((solution.x, solution.u), offset, self.behind(scene, first + 1))
+        grids = scene.grids((solution.x, solution.u), offset, self.behind(scene, first))
         check = terminal._replace(lane=None)  # lane_entry: in the lane from x_first
         return self.fmpc.verify(x_start, solution.u, None, check, (grids.worst, grids.fmpc_strips)) == ""
 
@@ -285,16 +285,17 @@ class Failsafe:
             return None
         return centre - slack, centre + slack
 
-    def behind(self, scene: Scene, first: int = 0) -> np.ndarray:
+    def behind(self, scene: Scene, entry: int = 0) -> np.ndarray:
         """TV rows beside or behind the EV now (rear behind its front): while the EV holds its
         lane, such a TV may only run into its side or rear, which is on that TV. With
-        ``first`` > 0, per FMPC step (rows x steps): left out only from state x_first on, the
-        steps before it the EV's body spans two lanes."""
+        ``entry`` > 0 (the first state x_entry whose body is inside the lane), per FMPC step
+        (rows x steps): held up to and with x_entry, left out after it (before, the body spans
+        two lanes; x_entry closes the interval in which it may still)."""
         present = scene.tvs[:, TV_COLUMN["presence"]] > 0
         behind = present & ~self.sets.ahead_of_front(scene.tvs, scene.s_now)
-        if first <= 0:
+        if entry <= 0:
             return behind
-        steps = np.arange(1, self.settings.horizon_fmpc + 1) >= first
+        steps = np.arange(1, self.settings.horizon_fmpc + 1) > entry
         return behind[:, None] & steps[None, :]
 
     def solve(self, x_start, regions, guess: Trajectory, obstacles: Obstacles, s_now=None, margin=0.0) -> MPCSolution:

@@ -98,6 +98,9 @@ class GridMPC:
         bounds = (model.x_min, model.x_max, model.u_min, model.u_max)
         self._model_bounds = tuple(np.tile(b, (horizon, 1)) for b in bounds)
         """The model's state and input bounds at every step (copied per solve)."""
+        self._no_regions = Regions(np.ones(horizon, dtype=bool), np.zeros((horizon, 0, 2)), np.zeros((horizon, 0, 2)),
+                                   np.zeros((horizon, 0)), np.zeros(horizon, dtype=int))  # fmt: skip
+        """Steps without half-spaces: :meth:`verify` against the occupied cells instead."""
 
     def solve(
         self,
@@ -196,12 +199,7 @@ class GridMPC:
         rows = None if terminal is None else np.asarray(terminal.rows, dtype=float).reshape(-1, 2) - [0.0, s0]
         if terminal is not None:
             bounds_x[0][-1, 0] = terminal.min_s - s0
-        if regions is None:
-            empty = np.zeros((len(u), 0, 2))
-            regions = Regions(np.ones(len(u), dtype=bool), np.zeros((len(u), 0, 2)), empty, np.zeros((len(u), 0)),
-                              np.zeros(len(u), dtype=int))  # fmt: skip
-        else:
-            regions = regions._replace(b=regions.b - regions.a[..., 0] * s0)
+        regions = self._no_regions if regions is None else regions._replace(b=regions.b - regions.a[..., 0] * s0)
         violation = self._violation(x, u, regions, bounds_x, bounds_u, rows)
         if violation or occupied is None:
             return violation

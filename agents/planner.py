@@ -144,18 +144,11 @@ class GridMPCAgent:
         d_ref = float(self.env.geometry.lane_centre(lane))
         n_s = self.settings.horizon_smpc
         smpc_guess = self._guess(self.previous_smpc, x0, n_s, d_ref, v_ref)
-        present = tvs[:, TV_COLUMN["presence"]] > 0
-        self.overtakers |= present & ~self.terminal_sets.ahead_of_front(tvs, float(x0[0]))
+        self._track_overtakers(x0, tvs)
         scene = self._scene(x0, tvs, smpc_guess)
         info: dict[str, Any] = {"reference_lane": lane}
         if self.steps == 0 and self.mode == "smpc_fmpc":
-            # Assumptions 3 / 6: an initial failsafe, an FMPC from x_0 itself.
-            guess = self.failsafe.terminal_law_rollout(x0, self.settings.horizon_fmpc)
-            initial_grids = scene.grids(guess, 0)
-            initial = self.failsafe.solve(x0, initial_grids.fmpc_regions, guess, scene.obstacles(initial_grids, 0))
-            info["initial_failsafe"] = initial.feasible
-            if initial.feasible:
-                self.failsafe.store(initial.u)
+            info["initial_failsafe"] = self._initial_failsafe(x0, scene)
         # The FMPC starts at x_1 (Fig. 3.16); its regions are built around its own guess.
         x1_guess = self.model.step(x0, smpc_guess[1][0])
         grids = scene.grids(self.failsafe.rollout(x1_guess, 1), 1, smpc=True)
@@ -207,18 +200,11 @@ class GridMPCAgent:
         u0 = np.clip(np.asarray(proposed, dtype=float), self.model.u_min, self.model.u_max)
         held = np.repeat(u0[None], self.settings.horizon_smpc, axis=0)  # the proposal held: the strips' guess
         guess = (self.model.rollout(x0, held), held)
-        present = tvs[:, TV_COLUMN["presence"]] > 0
-        self.overtakers |= present & ~self.terminal_sets.ahead_of_front(tvs, float(x0[0]))
+        self._track_overtakers(x0, tvs)
         scene = self._scene(x0, tvs, guess)
         info: dict[str, Any] = {"proposed": u0}
         if self.steps == 0:
-            initial_guess = self.failsafe.terminal_law_rollout(x0, self.settings.horizon_fmpc)
-            initial_grids = scene.grids(initial_guess, 0)
-            initial = self.failsafe.solve(x0, initial_grids.fmpc_regions, initial_guess,
-                                          scene.obstacles(initial_grids, 0))  # fmt: skip
-            info["initial_failsafe"] = initial.feasible
-            if initial.feasible:
-                self.failsafe.store(initial.u)
+            info["initial_failsafe"] = self._initial_failsafe(x0, scene)
         x1 = self.model.step(x0, u0)
         grids = scene.grids(self.failsafe.rollout(x1, 1), 1)
         fmpc, grids = self.failsafe.certify(x0, u0, grids, scene)
@@ -237,6 +223,20 @@ class GridMPCAgent:
         self.last_step_info = info
         self.steps += 1
         return u
+
+    def _track_overtakers(self, x0, tvs: np.ndarray) -> None:
+        """Remember the TVs seen beside or behind the EV (``Obstacles.overtakers``)."""
+        present = tvs[:, TV_COLUMN["presence"]] > 0
+        self.overtakers |= present & ~self.terminal_sets.ahead_of_front(tvs, float(x0[0]))
+
+    def _initial_failsafe(self, x0, scene: Scene) -> bool:
+        """Assumptions 3 / 6: an initial failsafe, an FMPC from x_0 itself, stored if found."""
+        guess = self.failsafe.terminal_law_rollout(x0, self.settings.horizon_fmpc)
+        grids = scene.grids(guess, 0)
+        initial = self.failsafe.solve(x0, grids.fmpc_regions, guess, scene.obstacles(grids, 0))
+        if initial.feasible:
+            self.failsafe.store(initial.u)
+        return initial.feasible
 
     def _committed(self, u: np.ndarray) -> dict[str, Any]:
         """The fallback this step commits to, for the env's safety monitor: ``u`` now, the

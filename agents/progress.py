@@ -13,7 +13,17 @@ import time
 from typing import Any, TextIO
 
 
-class ProgressLines:
+class _Tally:
+    """Errors and collisions of the episodes seen so far."""
+
+    errors = collisions = 0
+
+    def count(self, row: dict[str, Any]) -> None:
+        self.errors += row.get("status") != "ok"
+        self.collisions += _positive(row.get("collision"))
+
+
+class ProgressLines(_Tally):
     """``update(row)`` per finished episode; prints a line when one is due."""
 
     def __init__(self, total: int, stream: TextIO | None = None, every_s: float = 30.0,
@@ -24,12 +34,11 @@ class ProgressLines:
         self.step = max(1, int(total * every_fraction))
         self.clock = clock
         self.start = self.last_time = clock()
-        self.done = self.errors = self.collisions = self.last_done = 0
+        self.done = self.last_done = 0
 
     def update(self, row: dict[str, Any]) -> None:
         self.done += 1
-        self.errors += row.get("status") != "ok"
-        self.collisions += _positive(row.get("collision"))
+        self.count(row)
         now = self.clock()
         if self.done == self.total or self.done - self.last_done >= self.step or now - self.last_time >= self.every_s:
             self.stream.write(self.line(now) + "\n")
@@ -49,18 +58,16 @@ class ProgressLines:
         pass
 
 
-class ProgressBar:
+class ProgressBar(_Tally):
     """tqdm's bar, with the errors and collisions so far beside the current scenario."""
 
     def __init__(self, total: int) -> None:
         from tqdm import tqdm
 
         self.bar = tqdm(total=total, unit="episode", file=sys.stderr, dynamic_ncols=True)
-        self.errors = self.collisions = 0
 
     def update(self, row: dict[str, Any]) -> None:
-        self.errors += row.get("status") != "ok"
-        self.collisions += _positive(row.get("collision"))
+        self.count(row)
         postfix = f"{row['scenario']} / {row['agent']}, {self.errors} errors, {self.collisions} collisions"
         self.bar.set_postfix_str(postfix, refresh=False)
         self.bar.update()

@@ -29,13 +29,19 @@ def _guard(env: gym.Env, settings: PlannerSettings | None) -> Any:
     return GridMPCAgent(base, settings, mode="smpc_fmpc")
 
 
+def shielded(guard: Any, observation: dict[str, np.ndarray], action: np.ndarray) -> np.ndarray:
+    """The normalized action to apply for ``action`` proposed on ``observation``."""
+    actions = guard.env.actions
+    u = guard.shield(observation, actions.to_physical(np.asarray(action, dtype=float)))
+    return actions.to_normalized(u).astype(np.float32)
+
+
 class ShieldAgent:
     """``inner`` behind the FMPC's certificate; speaks the same ``predict`` / ``reset``."""
 
     def __init__(self, inner: Any, env: gym.Env, settings: PlannerSettings | None = None, name: str = "") -> None:
         self.inner = inner
         self.guard = _guard(env, settings)
-        self.actions = self.guard.env.actions
         self.name = name
         self.last_step_info: dict[str, Any] = {}
 
@@ -49,9 +55,9 @@ class ShieldAgent:
         if episode_start is not None and bool(np.asarray(episode_start).ravel()[0]):
             self.reset()
         action, state = self.inner.predict(observation, state, episode_start, deterministic)
-        u = self.guard.shield(observation, self.actions.to_physical(np.asarray(action, dtype=float)))
+        applied = shielded(self.guard, observation, action)
         self.last_step_info = self.guard.last_step_info
-        return self.actions.to_normalized(u).astype(np.float32), state
+        return applied, state
 
 
 class ShieldWrapper(gym.Wrapper):
@@ -73,9 +79,8 @@ class ShieldWrapper(gym.Wrapper):
     def step(self, action):
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
-        actions = self.guard.env.actions
-        u = self.guard.shield(self._obs, actions.to_physical(np.asarray(action, dtype=float)))
+        applied = shielded(self.guard, self._obs, action)
         shield = {k: self.guard.last_step_info[k] for k in ("applied", "intervened", "invariant_holds")}
-        obs, reward, terminated, truncated, info = self.env.step(actions.to_normalized(u).astype(np.float32))
+        obs, reward, terminated, truncated, info = self.env.step(applied)
         self._obs = obs
         return obs, reward, terminated, truncated, {**info, "shield": shield}
