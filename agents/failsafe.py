@@ -63,6 +63,9 @@ class Scene(NamedTuple):
     """The EV's s at the observation [m]."""
     tvs: np.ndarray
     """The observation's TV rows."""
+    phantoms: np.ndarray
+    """Rows of unseen vehicles behind the detection range, in the worst case only
+    (:meth:`TerminalSets.rear_phantoms`); a ``skip`` mask covers ``tvs``, then these."""
 
 
 class Failsafe:
@@ -286,13 +289,14 @@ class Failsafe:
         return centre - slack, centre + slack
 
     def behind(self, scene: Scene, entry: int = 0) -> np.ndarray:
-        """TV rows beside or behind the EV now (rear behind its front): while the EV holds its
+        """TV rows (then phantom rows) beside or behind the EV now (rear behind its front): while the EV holds its
         lane, such a TV may only run into its side or rear, which is on that TV. With
         ``entry`` > 0 (the first state x_entry whose body is inside the lane), per FMPC step
         (rows x steps): held up to and with x_entry, left out after it (before, the body spans
         two lanes; x_entry closes the interval in which it may still)."""
-        present = scene.tvs[:, TV_COLUMN["presence"]] > 0
-        behind = present & ~self.sets.ahead_of_front(scene.tvs, scene.s_now)
+        rows = np.concatenate([scene.tvs, scene.phantoms.astype(scene.tvs.dtype)])
+        present = rows[:, TV_COLUMN["presence"]] > 0
+        behind = present & ~self.sets.ahead_of_front(rows, scene.s_now)
         if entry <= 0:
             return behind
         steps = np.arange(1, self.settings.horizon_fmpc + 1) > entry

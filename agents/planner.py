@@ -248,10 +248,11 @@ class GridMPCAgent:
     def _scene(self, x0, tvs: np.ndarray, smpc_guess) -> Scene:
         """This step's grids and obstacles, as the failsafe asks for them."""
         v_now = float(self.model.speed(x0))
+        phantoms = self.terminal_sets.rear_phantoms(float(x0[0]))
 
         def grids(fmpc_guess, offset: int, skip: np.ndarray | None = None, smpc: bool = False) -> PlannerGrids:
             smpc_plan, fmpc_plan = _plan(self.model, smpc_guess[0][1:]), _plan(self.model, fmpc_guess[0][1:])
-            return self.pipeline.compute(tvs, smpc_plan, fmpc_plan, self.dt, offset, skip, smpc)
+            return self.pipeline.compute(tvs, smpc_plan, fmpc_plan, self.dt, offset, skip, smpc, phantoms)
 
         @functools.cache
         def lateral() -> np.ndarray:  # the same for every obstacle set of this step
@@ -263,7 +264,7 @@ class GridMPCAgent:
             return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers,
                                                 lateral() if any_lane_change else None)  # fmt: skip
 
-        return Scene(grids, obstacles, float(x0[0]), tvs)
+        return Scene(grids, obstacles, float(x0[0]), tvs, phantoms)
 
     def _solve_smpc(self, x0, grids: PlannerGrids, d_ref: float, v_ref: float, guess, scene: Scene) -> MPCSolution:
         """The SMPC on this step's regions, with its rear bound if ``smpc_rear_bound``: its last

@@ -147,6 +147,10 @@ class PlannerSettings:
     """Hold the failsafe against a stopped obstacle just beyond the detection range in every
     lane (fail-safe planning's standard assumption: the sensors cannot tell that road free).
     False is the thesis', which plans on what it sees only."""
+    rear_phantoms: bool = True
+    """Hold the failsafe also against a car just behind the rear detection range in every
+    lane, driving at the TVs' top speed (with ``phantoms``): a lane change needs room for what
+    may come from behind unseen. False plans on the cars behind it sees only."""
     phantom_length: float = 5.0
     """Length assumed of an unseen obstacle [m]: its centre may be just beyond the range, its
     rear half this closer. 5 m: the longest vehicle of our scenarios; traffic with trucks

@@ -78,7 +78,10 @@ class TerminalSets:
         the gaps are counted in. The point mass lives in the road frame already."""
         self.speed_limit = float(env.config.ego.speed_bounds[1])
         self.range_front = float(env.config.observation.grid.range_front)
+        self.range_back = float(env.config.observation.grid.range_back)
         tv = env.tv_dynamics
+        self.v_top = float(tv.v_max[0])
+        """The TVs' top speed along the road [m/s]."""
         self.b_tv = -float(tv.u_min[0])
         """The TVs' braking bound, noise included [m/s^2]."""
         self.lateral = (float(tv.u_min[1]), float(tv.u_max[1]), float(tv.v_min[1]), float(tv.v_max[1]))
@@ -94,6 +97,22 @@ class TerminalSets:
         self._phantoms[:, TV_COLUMN["length"]] = settings.phantom_length
         self._phantoms[:, TV_COLUMN["width"]] = min(self.ego_width, self.geometry.lane_width)
         self._phantoms[:, TV_COLUMN["p_lk"]] = 1.0
+
+    def rear_phantoms(self, s_now: float) -> np.ndarray:
+        """One phantom per lane just behind the detection range at the TVs' top speed: a car
+        the EV cannot see yet that may close in on it from behind (fail-safe planning's
+        assumption for the rear, Magdici and Althoff, ITSC 2016). For the FMPC's worst case
+        only: it counts where the EV's body spans two lanes (a lane change), as a real TV
+        behind does. Its row is a measurement, so the worst case adds the measurement error
+        (a car counts as seen by its measured centre) and drives it at the TVs' bounds;
+        none (0 rows) where the range is known free or ``phantoms`` / ``rear_phantoms`` is off."""
+        wanted = self.settings.phantoms and self.settings.rear_phantoms
+        if not (wanted and self.env.config.observation.beyond_range == "unknown"):
+            return self._phantoms[:0]
+        phantom = self._phantoms.copy()
+        phantom[:, TV_COLUMN["s"]] = s_now - self.range_back
+        phantom[:, TV_COLUMN["v_s"]] = self.v_top
+        return phantom
 
     # --- the obstacles -----------------------------------------------------------------------
     def obstacles(self, tvs: np.ndarray, grids: PlannerGrids, offset: int, s_now: float, v_now: float,

@@ -137,10 +137,13 @@ def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict
     lines = campaign_report.cause_lines(rows, "smpc_fmpc")
     out += ["", f"**SMPC + FMPC episodes with a monitor violation or an at-fault collision: {len(lines)}**", ""]
     out += [f"- {line}" for line in lines]
-    rate = wall["episodes"] / max(wall["seconds"], 1e-9) * 60
-    executor = wall.get("executor", "local")
-    out += ["", f"Wall time {wall['seconds'] / 60:.1f} min for {wall['episodes']} episodes "
-            f"({rate:.0f} episodes per minute, {wall['workers']} workers, executor {executor})."]  # fmt: skip
+    if wall["episodes"] > 0 and math.isfinite(wall["seconds"]):
+        rate = wall["episodes"] / max(wall["seconds"], 1e-9) * 60
+        executor = wall.get("executor", "local")
+        out += ["", f"Wall time {wall['seconds'] / 60:.1f} min for {wall['episodes']} episodes "
+                f"({rate:.0f} episodes per minute, {wall['workers']} workers, executor {executor})."]  # fmt: skip
+    else:
+        out += ["", "Wall time not recorded: the run did not finish (stopped, or resumed to no end)."]
     return "\n".join(out) + "\n"
 
 

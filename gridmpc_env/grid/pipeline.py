@@ -21,6 +21,8 @@ from gridmpc_env.vehicles import SLOW_SPEED
 if TYPE_CHECKING:
     from gridmpc_env.tv_model import TVDynamics
 
+_STATE_COLUMNS = [TV_COLUMN["s"], TV_COLUMN["v_s"], TV_COLUMN["d"], TV_COLUMN["v_d"]]
+
 
 class PlannerGrids(NamedTuple):
     """Everything the SMPC and FMPC need from the grid at one time step."""
@@ -93,6 +95,7 @@ class GridPipeline:
         fmpc_offset: int = 1,
         worst_case_skip: np.ndarray | None = None,
         smpc: bool = True,
+        phantoms: np.ndarray | None = None,
     ) -> PlannerGrids:
         """Grids and regions for one planner step.
 
@@ -102,33 +105,46 @@ class GridPipeline:
             fmpc_plan: EV centre [s, d, v_s] planned for FMPC steps 1..N_FMPC, (N_FMPC, 3);
                 the FMPC starts ``fmpc_offset`` steps after now (thesis Fig. 3.16).
             dt: sampling time [s].
-            worst_case_skip: mask over the ``tvs`` rows left out of the FMPC's worst-case
-                grid (their reachable boxes are still computed), (n_rows,) for every step or
-                (n_rows, N_FMPC) per FMPC step: the planner's in-lane failsafe, which TVs
-                behind it must not run into once its body is inside one lane.
+            worst_case_skip: mask over the ``tvs`` rows, then the ``phantoms`` rows, left out
+                of the FMPC's worst-case grid (their reachable boxes are still computed),
+                (n_rows,) for every step or (n_rows, N_FMPC) per FMPC step: the planner's
+                in-lane failsafe, which TVs behind it must not run into once its body is
+                inside one lane.
             smpc: also the SMPC's POG, BOG and regions; without, their fields hold no steps
                 (a re-plan of the failsafe needs only the FMPC's). The strips still span
                 both plans, so the FMPC's grids and regions are the same either way.
+            phantoms: rows in the ``tvs`` layout of vehicles that may be there unseen (beyond
+                the detection range): in the worst-case grid only, not in the prediction,
+                the POG or ``boxes``.
         """
         t0 = time.perf_counter()
-        rows = tvs[tvs[:, TV_COLUMN["presence"]] > 0]
-        states = rows[:, [TV_COLUMN["s"], TV_COLUMN["v_s"], TV_COLUMN["d"], TV_COLUMN["v_d"]]].astype(float)
-        lengths, widths = rows[:, TV_COLUMN["length"]], rows[:, TV_COLUMN["width"]]
-        n_tv = len(states)
+        present = tvs[:, TV_COLUMN["presence"]] > 0
+        rows = tvs[present]
+        n_tv = len(rows)
+        if phantoms is not None and len(phantoms):
+            rows_worst = np.concatenate([rows, phantoms.astype(rows.dtype)])
+            present = np.concatenate([present, np.ones(len(phantoms), dtype=bool)])
+        else:
+            rows_worst = rows
+        states_worst = rows_worst[:, _STATE_COLUMNS].astype(float)
+        states = states_worst[:n_tv]
+        lengths, widths = rows_worst[:, TV_COLUMN["length"]], rows_worst[:, TV_COLUMN["width"]]
         horizon = max(self.n_smpc, self.n_fmpc + fmpc_offset)
         between = self.region_settings.between_samples
         reach_steps = horizon + 1 if between else horizon  # the step after the FMPC's last
         refs = maneuver_references(states, rows[:, TV_COLUMN["lc_d"]], self.lane_width, self.lanes)
         # One batched rollout: every maneuver's mean (eq. 3.5) and both worst-case extremes (3.3).
-        extreme_xi, extreme_u = extreme_starts(states, self.dynamics, self.w_max)
+        n_worst = len(states_worst)
+        extreme_xi, extreme_u = extreme_starts(states_worst, self.dynamics, self.w_max)
         starts = np.concatenate([np.repeat(states, 2, axis=0), extreme_xi])
-        references = np.concatenate([refs.reshape(-1, 4), np.full((2 * n_tv, 4), np.nan)])
+        references = np.concatenate([refs.reshape(-1, 4), np.full((2 * n_worst, 4), np.nan)])
         bias = np.concatenate([np.zeros((2 * n_tv, 2)), extreme_u])
         paths = self.dynamics.rollout(starts, reach_steps, references, bias)
         mean = paths[: 2 * n_tv, : horizon + 1].reshape(n_tv, 2, horizon + 1, 4)
         weights = rows[:, [TV_COLUMN["p_lk"], TV_COLUMN["p_lc"]]].astype(float)
         prediction = TVPrediction(mean, self._covariance(horizon), weights)
-        boxes = boxes_from_extremes(paths[2 * n_tv : 3 * n_tv], paths[3 * n_tv :])
+        boxes_worst = boxes_from_extremes(paths[2 * n_tv : 2 * n_tv + n_worst], paths[2 * n_tv + n_worst :])
+        boxes = boxes_worst[:n_tv]
 
         # Both horizons' strips side by side, so that one region call serves both.
         plans = np.concatenate([smpc_plan, fmpc_plan])
@@ -137,18 +153,19 @@ class GridPipeline:
         smpc_strips = strips._replace(col0=strips.col0[:n_s])
         fmpc_strips = strips._replace(col0=strips.col0[n_s:])
         if smpc:
-            pog = probabilistic_grid(smpc_strips, _steps(prediction, 1, n_s), lengths, widths, self.settings.mode)
+            pog = probabilistic_grid(smpc_strips, _steps(prediction, 1, n_s), lengths[:n_tv], widths[:n_tv],
+                                      self.settings.mode)  # fmt: skip
             bog = binary_grid(pog, self.settings.p_threshold)
         else:
             pog, bog = np.zeros((0, strips.n_s, strips.n_d)), np.zeros((0, strips.n_s, strips.n_d), dtype=bool)
-        window = boxes[:, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc]
+        window = boxes_worst[:, fmpc_offset + 1 : fmpc_offset + 1 + self.n_fmpc]
         if between:
-            window = across_steps(boxes[:, fmpc_offset : fmpc_offset + 2 + self.n_fmpc],
+            window = across_steps(boxes_worst[:, fmpc_offset : fmpc_offset + 2 + self.n_fmpc],
                                   self.region_settings.lateral_pad)  # fmt: skip
-        turned_l, turned_w = self._turned(states, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
-        held = np.ones(n_tv, dtype=bool)
+        turned_l, turned_w = self._turned(states_worst, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
+        held = np.ones(n_worst, dtype=bool)
         if worst_case_skip is not None:
-            skip = np.asarray(worst_case_skip, dtype=bool)[tvs[:, TV_COLUMN["presence"]] > 0]
+            skip = np.asarray(worst_case_skip, dtype=bool)[present]
             if skip.ndim == 2:  # per FMPC step: a left-out box covers no cell
                 window = np.where(skip[:, :, None, None], np.nan, window)
             else:

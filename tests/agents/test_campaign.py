@@ -108,3 +108,25 @@ def test_a_faster_tv_cutting_in_alongside_is_a_side_contact_not_the_evs_fault() 
     assert log.crashed and np.array(log.tvs)[0, log.contact["tv"], 1] > 33.0, "premise: the fast TV hits the EV"
     assert (log.contact["kind"], log.contact["at_fault"]) == ("side", False)
     assert episode_metrics(log)["monitor_violations"] == 0  # the monitor agrees: nothing the EV answers for
+
+
+def test_a_lane_change_leaves_room_for_a_car_coming_unseen_from_behind() -> None:
+    """Development seed 905161 of the braking family with its random TVs all starting behind
+    the EV, fast (the class the campaign on seeds 3000-3999 found: the EV's body across a
+    lane line, braking in an emergency, a car closing from behind in the lane it enters).
+    TV 5 drives 26 m/s in the next lane and is first seen at the rear edge of the range as
+    the EV, slowing behind a braking lead, starts to change into that lane. Planned on the
+    cars it sees, the EV is caught across the line with no failsafe and the monitor flags
+    it; with the rear phantoms the lane change waits for room for what may come unseen."""
+    from gridmpc_env._validation import deep_merge
+    from gridmpc_env.families import load_family
+
+    family = load_family("braking")
+    fast_from_behind = {"traffic": {"count": [2, 3], "s_ahead": [-90.0, -40.0], "speed": [26.0, 32.0]}}
+    overrides = deep_merge(family.sample(905161, "responsible"), fast_from_behind)
+    blind = episode_metrics(run_episode(family.base, "smpc_fmpc", 905161, env_config=overrides,
+                                        agent_config={"rear_phantoms": False}))  # fmt: skip
+    assert blind["monitor_violations"] > 0 and "tv=5 side seen lane=next" in blind["first_violation"], "premise"
+    log = run_episode(family.base, "smpc_fmpc", 905161, env_config=overrides)
+    m = episode_metrics(log)
+    assert m["monitor_violations"] == 0 and m["emergency_steps"] == 0 and not log.crashed

@@ -104,6 +104,39 @@ def test_the_lateral_reach_agrees_with_the_monitors_reachable_set() -> None:
         np.testing.assert_allclose(planner[:, 1], np.minimum(hi[:, 0], road - half), atol=1e-6)
 
 
+def test_the_rear_phantoms_cover_every_car_the_ev_cannot_see_behind() -> None:
+    """A car just behind the rear range (its measured centre beyond it), at any speed the TVs
+    may have, stays inside the worst case of that lane's rear phantom over the FMPC's
+    horizon: the phantom's boxes (the planner's pipeline) hold the monitor's closed-form
+    reach of the car, which shares no code with them. None where the range is known free."""
+    from gridmpc_env.safety import reach
+
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
+    agent = make_agent("smpc_fmpc", env)
+    sets, tv = agent.terminal_sets, env.unwrapped.tv_dynamics
+    s_now = 300.0
+    phantoms = sets.rear_phantoms(s_now)
+    assert len(phantoms) == env.unwrapped.geometry.lanes
+    assert np.allclose(phantoms[:, TV_COLUMN["s"]], s_now - sets.range_back)
+    plan = np.tile([s_now, 1.75, 20.0], (12, 1))
+    grids = agent.pipeline.compute(np.zeros((8, len(TV_FEATURES))), plan, plan, agent.dt, 0, phantoms=phantoms)
+    assert grids.worst.any()
+    # The phantom's reach, from the pipeline's own extremes (the boxes it fills cells from).
+    from gridmpc_env.grid.worst_case import reachable_boxes
+
+    boxes = reachable_boxes(phantoms[:, [1, 2, 3, 4]].astype(float), tv, 12, agent.pipeline.w_max)
+    t = agent.dt * np.arange(13)
+    for v0 in (0.0, 22.0, float(tv.v_max[0])):
+        s0 = s_now - sets.range_back - 0.01  # just unseen
+        _, hi, _, _ = reach.bounds(s0, v0, t, float(tv.u_min[0]), float(tv.u_max[0]),
+                                    float(tv.v_min[0]), float(tv.v_max[0]))  # fmt: skip
+        assert np.all(hi <= boxes[0, :, 0, 1] + 1e-6), v0  # never farther ahead than the phantom may be
+    free = make_agent("smpc_fmpc", gym.make("gridmpc-highway-v0", scenario="random_two_lane",
+                                            config={"observation": {"beyond_range": "free"}}))  # fmt: skip
+    assert len(free.terminal_sets.rear_phantoms(s_now)) == 0
+    assert len(make_agent("smpc_fmpc", env, {"rear_phantoms": False}).terminal_sets.rear_phantoms(s_now)) == 0
+
+
 def test_the_terminal_set_holds_the_ev_behind_a_phantom_and_a_car_that_may_cut_in_later() -> None:
     env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config={"traffic": None, "tvs": []})
     env.reset(seed=0)

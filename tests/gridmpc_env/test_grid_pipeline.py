@@ -78,3 +78,27 @@ def test_a_tv_left_out_from_a_step_on_leaves_the_earlier_steps_as_they_were() ->
     mixed = _pipeline().compute(tvs, _plan(1), plan, DT, 1, per_step, smpc=False)
     assert np.array_equal(mixed.worst[:5], held.worst[:5]) and held.worst[:5].sum() > left_out.worst[:5].sum()
     assert np.array_equal(mixed.worst[5:], left_out.worst[5:])
+
+
+def test_phantom_rows_count_in_the_worst_case_only() -> None:
+    """A phantom (a car that may be there unseen) is a worst-case row: its cells are in the
+    FMPC's grid, exactly as a TV with its state would put them, and it is in no prediction,
+    POG or ``boxes``; a skip mask covers the TV rows, then the phantom rows."""
+    tvs = np.zeros((8, 10))
+    tvs[0] = [1, 52.0, 24.0, 5.25, -0.3, 5.0, 2.0, 0.6, 0.4, 1.75]  # ahead on the left
+    phantom = np.zeros((1, 10))
+    phantom[0] = [1, 0.0, 40.0, 5.25, 0.0, 5.0, 2.0, 1.0, 0.0, 5.25]  # 40 m behind the plan's start, fast
+    plan = _plan(1, v=20.0)
+    without = _pipeline().compute(tvs, _plan(1), plan, DT, 1)
+    with_phantom = _pipeline().compute(tvs, _plan(1), plan, DT, 1, phantoms=phantom)
+    as_tv = tvs.copy()
+    as_tv[1] = phantom[0]
+    real = _pipeline().compute(as_tv, _plan(1), plan, DT, 1)
+    assert np.array_equal(with_phantom.worst, real.worst) and with_phantom.worst.sum() > without.worst.sum()
+    for name in ("boxes", "tv_rows", "pog", "bog"):
+        assert np.array_equal(getattr(with_phantom, name), getattr(without, name)), name
+    assert np.array_equal(with_phantom.prediction.mean, without.prediction.mean)
+    skip = np.zeros(9, dtype=bool)
+    skip[8] = True  # the phantom's row, after the eight TV rows
+    skipped = _pipeline().compute(tvs, _plan(1), plan, DT, 1, skip, phantoms=phantom)
+    assert np.array_equal(skipped.worst, without.worst)
