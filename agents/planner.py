@@ -18,6 +18,8 @@ thesis" gives the reasons:
   or cut in, and behind a stopped car just beyond the detection range;
 - the FMPC that certifies u_SMPC(0) ends ``acceptance_margin`` inside that set;
 - a refused step re-plans the failsafe by an FMPC from x_0 (``replan_failsafe``);
+- a lane change the FMPC cannot certify waits: the SMPC keeping the lane is tried and
+  certified before the failsafe takes the step (``wait_uncertified_lane_change``);
 - optionally (highway-env's traffic) the SMPC's end can still stop behind the TVs ahead
   (``smpc_rear_bound``), and an infeasible lane change waits (``keep_lane_retry``).
 
@@ -106,6 +108,8 @@ class GridMPCAgent:
         self.certified = False
         """Whether this step's input has a verified failsafe behind it (Theorem 1)."""
         self.steps = 0
+        self.wait_until = 0
+        """The step until which a refused lane change waits (``lane_change_wait``)."""
         self.overtakers = np.zeros(self.env.config.observation.max_tvs, dtype=bool)
         """TV slots seen beside or behind the EV this episode (``Obstacles.overtakers``)."""
         if seed is not None:
@@ -142,6 +146,9 @@ class GridMPCAgent:
         v_ref = self.env.config.ego.reference_speed
         lane = self.lane_policy.update(float(x0[0]), tvs, float(self.model.speed(x0)), v_ref)
         d_ref = float(self.env.geometry.lane_centre(lane))
+        own_lane = self._lane_centre(float(x0[2]))
+        if self.steps < self.wait_until and d_ref != own_lane:
+            d_ref = own_lane  # a lane change the FMPC refused waits a while (wait_uncertified_lane_change)
         n_s = self.settings.horizon_smpc
         smpc_guess = self._guess(self.previous_smpc, x0, n_s, d_ref, v_ref)
         self._track_overtakers(x0, tvs)
@@ -154,7 +161,6 @@ class GridMPCAgent:
         grids = scene.grids(self.failsafe.rollout(x1_guess, 1), 1, smpc=True)
         info.update(grid_ms=grids.grid_ms, hull_ms=grids.hull_ms)
         smpc = self._solve_smpc(x0, grids, d_ref, v_ref, smpc_guess, scene)
-        own_lane = self._lane_centre(float(x0[2]))
         if not smpc.feasible and self.settings.keep_lane_retry and d_ref != own_lane:
             # The lane change the lane policy asks for has no room yet: plan to keep the lane
             # (on the same regions) rather than give the step to the failsafe.
@@ -173,6 +179,20 @@ class GridMPCAgent:
         else:
             if smpc.feasible:
                 fmpc, grids = self.failsafe.certify(x0, smpc.u[0], grids, scene)
+            refused = fmpc is not None and not fmpc.feasible
+            if refused and self.settings.wait_uncertified_lane_change and d_ref != own_lane:
+                # No failsafe behind the lane change (a car may come from behind, seen or not):
+                # it waits, and the SMPC keeps the lane if that can be certified, rather than
+                # leave the step to the failsafe, which brakes. Having waited, it waits
+                # ``lane_change_wait`` before it tries again: tried every step, the steps it is
+                # certified creep the EV toward the line, until neither way is.
+                keep_guess = cruise(self.model, x0, n_s, own_lane, v_ref)
+                keep = self._solve_smpc(x0, grids, own_lane, v_ref, keep_guess, scene)
+                if keep.feasible:
+                    keep_fmpc, keep_grids = self.failsafe.certify(x0, keep.u[0], grids, scene)
+                    if keep_fmpc.feasible:
+                        smpc, fmpc, grids = keep, keep_fmpc, keep_grids
+                        self.wait_until = self.steps + round(self.settings.lane_change_wait / self.dt)
             if fmpc is not None and fmpc.feasible:
                 applied, u = "smpc", smpc.u[0]
                 self.failsafe.store(fmpc.u)  # its first input is the next step's, if that falls back

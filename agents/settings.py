@@ -143,6 +143,14 @@ class PlannerSettings:
     keep_lane_retry: bool = False
     """If the SMPC toward another reference lane is infeasible, solve it once more keeping
     the EV's lane (the lane change waits); False gives such steps to the failsafe."""
+    wait_uncertified_lane_change: bool = True
+    """If the FMPC cannot certify the first input of an SMPC toward another lane, solve the
+    SMPC once more keeping the EV's lane and apply it if the FMPC certifies that: the lane
+    change waits. False (the thesis) gives such steps to the failsafe, which brakes; a lane
+    change that is refused step after step then brakes the EV down."""
+    lane_change_wait: float = 1.0
+    """How long a lane change the FMPC refused waits before the SMPC heads for the other
+    lane again (with ``wait_uncertified_lane_change``) [s]."""
     phantoms: bool = True
     """Hold the failsafe against a stopped obstacle just beyond the detection range in every
     lane (fail-safe planning's standard assumption: the sensors cannot tell that road free).
@@ -183,6 +191,7 @@ class PlannerSettings:
         check(self.acceptance_margin >= 0, "acceptance_margin", f"must be >= 0 m, got {self.acceptance_margin}")
         check(self.terminal_gap >= 0, "terminal_gap", f"must be >= 0 m, got {self.terminal_gap}")
         check(self.phantom_length > 0, "phantom_length", f"must be > 0 m, got {self.phantom_length}")
+        check(self.lane_change_wait >= 0, "lane_change_wait", f"must be >= 0 s, got {self.lane_change_wait}")
         check(self.beside_margin >= 0, "beside_margin", f"must be >= 0 m, got {self.beside_margin}")
         check(self.governor_brake >= 0, "governor_brake", f"must be >= 0 m/s^2, got {self.governor_brake}")
         check(self.cut_in_margin >= 0, "cut_in_margin", f"must be >= 0 m, got {self.cut_in_margin}")

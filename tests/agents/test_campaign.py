@@ -130,3 +130,23 @@ def test_a_lane_change_leaves_room_for_a_car_coming_unseen_from_behind() -> None
     log = run_episode(family.base, "smpc_fmpc", 905161, env_config=overrides)
     m = episode_metrics(log)
     assert m["monitor_violations"] == 0 and m["emergency_steps"] == 0 and not log.crashed
+
+
+def test_a_lane_change_without_a_failsafe_waits_in_the_lane() -> None:
+    """Development seed 907214 of the dense family, TVs ignoring the EV: the SMPC heads for
+    the next lane, whose rear phantom the failsafe cannot leave room for. Given to the
+    failsafe, the refused steps brake at the EV's bound every other step while the lane
+    change is certified and refused by turns, until the car behind in the EV's own lane is
+    too close for any failsafe (an emergency with the body across the line). With the
+    lane change waiting (the SMPC re-solved in the EV's lane and certified) the EV follows
+    in its lane."""
+    from gridmpc_env.families import load_family
+
+    family = load_family("dense")
+    overrides = family.sample(907214, "non_reactive")
+    given_away = episode_metrics(run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides,
+                                             agent_config={"wait_uncertified_lane_change": False}))  # fmt: skip
+    assert given_away["monitor_violations"] > 0 and given_away["emergency_steps"] > 0, "premise"
+    log = run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides)
+    m = episode_metrics(log)
+    assert m["monitor_violations"] == 0 and m["emergency_steps"] == 0 and not log.crashed
