@@ -49,6 +49,24 @@ class PlannerGrids(NamedTuple):
     """Time spent on the admissible regions [ms]."""
 
 
+class _TVReach(NamedTuple):
+    """The TVs' (and phantoms') part of one step's grids: :meth:`GridPipeline._tv_reach`."""
+
+    rows: np.ndarray
+    """The present TV rows."""
+    present: np.ndarray
+    """Mask over the ``tvs`` rows, then the phantom rows: which are in ``boxes``."""
+    n_tv: int
+    lengths: np.ndarray
+    widths: np.ndarray
+    prediction: TVPrediction
+    boxes: np.ndarray
+    """Worst-case boxes of the TVs, then the phantoms, from now (eq. 3.14)."""
+    turned: tuple[np.ndarray, np.ndarray]
+    """Their turned lengths and widths (:meth:`GridPipeline._turned`)."""
+    horizon: int
+
+
 class GridPipeline:
     """Built once per episode; :meth:`compute` runs every planner step."""
 
@@ -84,6 +102,7 @@ class GridPipeline:
         self.w_max = np.zeros(4) if w_max is None else np.asarray(w_max, dtype=float)
         self.sigma0 = np.diag((self.w_max / 3.0) ** 2)
         self._cov_cache: dict[int, np.ndarray] = {}
+        self._reach_cache: dict[tuple, _TVReach] = {}
         flat_offsets(self.n_d)  # build the Bresenham offset table now, not in the first step
 
     def compute(
@@ -118,32 +137,10 @@ class GridPipeline:
                 the POG or ``boxes``.
         """
         t0 = time.perf_counter()
-        present = tvs[:, TV_COLUMN["presence"]] > 0
-        rows = tvs[present]
-        n_tv = len(rows)
-        if phantoms is not None and len(phantoms):
-            rows_worst = np.concatenate([rows, phantoms.astype(rows.dtype)])
-            present = np.concatenate([present, np.ones(len(phantoms), dtype=bool)])
-        else:
-            rows_worst = rows
-        states_worst = rows_worst[:, _STATE_COLUMNS].astype(float)
-        states = states_worst[:n_tv]
-        lengths, widths = rows_worst[:, TV_COLUMN["length"]], rows_worst[:, TV_COLUMN["width"]]
-        horizon = max(self.n_smpc, self.n_fmpc + fmpc_offset)
+        tv = self._tv_reach(tvs, phantoms, fmpc_offset, dt)
+        prediction, boxes_worst, n_tv, horizon = tv.prediction, tv.boxes, tv.n_tv, tv.horizon
+        lengths, widths = tv.lengths, tv.widths
         between = self.region_settings.between_samples
-        reach_steps = horizon + 1 if between else horizon  # the step after the FMPC's last
-        refs = maneuver_references(states, rows[:, TV_COLUMN["lc_d"]], self.lane_width, self.lanes)
-        # One batched rollout: every maneuver's mean (eq. 3.5) and both worst-case extremes (3.3).
-        n_worst = len(states_worst)
-        extreme_xi, extreme_u = extreme_starts(states_worst, self.dynamics, self.w_max)
-        starts = np.concatenate([np.repeat(states, 2, axis=0), extreme_xi])
-        references = np.concatenate([refs.reshape(-1, 4), np.full((2 * n_worst, 4), np.nan)])
-        bias = np.concatenate([np.zeros((2 * n_tv, 2)), extreme_u])
-        paths = self.dynamics.rollout(starts, reach_steps, references, bias)
-        mean = paths[: 2 * n_tv, : horizon + 1].reshape(n_tv, 2, horizon + 1, 4)
-        weights = rows[:, [TV_COLUMN["p_lk"], TV_COLUMN["p_lc"]]].astype(float)
-        prediction = TVPrediction(mean, self._covariance(horizon), weights)
-        boxes_worst = boxes_from_extremes(paths[2 * n_tv : 2 * n_tv + n_worst], paths[2 * n_tv + n_worst :])
         boxes = boxes_worst[:n_tv]
 
         # Both horizons' strips side by side, so that one region call serves both.
@@ -162,10 +159,10 @@ class GridPipeline:
         if between:
             window = across_steps(boxes_worst[:, fmpc_offset : fmpc_offset + 2 + self.n_fmpc],
                                   self.region_settings.lateral_pad)  # fmt: skip
-        turned_l, turned_w = self._turned(states_worst, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
-        held = np.ones(n_worst, dtype=bool)
+        turned_l, turned_w = tv.turned
+        held = np.ones(len(boxes_worst), dtype=bool)
         if worst_case_skip is not None:
-            skip = np.asarray(worst_case_skip, dtype=bool)[present]
+            skip = np.asarray(worst_case_skip, dtype=bool)[tv.present]
             if skip.ndim == 2:  # per FMPC step: a left-out box covers no cell
                 window = np.where(skip[:, :, None, None], np.nan, window)
             else:
@@ -188,9 +185,49 @@ class GridPipeline:
         fmpc_regions = Regions(*(x[n_s - first :] for x in regions))
         return PlannerGrids(
             prediction, smpc_strips, pog, bog, smpc_regions, fmpc_strips, worst, fmpc_regions, boxes[:, : horizon + 1],
-            rows,
+            tv.rows,
             (t1 - t0) * 1e3, (t2 - t1) * 1e3,
         )  # fmt: skip
+
+    def _tv_reach(self, tvs: np.ndarray, phantoms: np.ndarray | None, fmpc_offset: int, dt: float) -> _TVReach:
+        """The TV half of a step's grid work, which depends on the observation alone, not on
+        the plans: every call of one planner step (the SMPC's grids, the FMPC's re-tries and
+        its in-lane variants) reuses it."""
+        key = (tvs.tobytes(), b"" if phantoms is None else phantoms.tobytes(), fmpc_offset, dt)
+        cached = self._reach_cache.get(key)
+        if cached is not None:
+            return cached
+        present = tvs[:, TV_COLUMN["presence"]] > 0
+        rows = tvs[present]
+        n_tv = len(rows)
+        if phantoms is not None and len(phantoms):
+            rows_worst = np.concatenate([rows, phantoms.astype(rows.dtype)])
+            present = np.concatenate([present, np.ones(len(phantoms), dtype=bool)])
+        else:
+            rows_worst = rows
+        states_worst = rows_worst[:, _STATE_COLUMNS].astype(float)
+        states = states_worst[:n_tv]
+        lengths, widths = rows_worst[:, TV_COLUMN["length"]], rows_worst[:, TV_COLUMN["width"]]
+        horizon = max(self.n_smpc, self.n_fmpc + fmpc_offset)
+        reach_steps = horizon + 1 if self.region_settings.between_samples else horizon  # the step after the FMPC's last
+        refs = maneuver_references(states, rows[:, TV_COLUMN["lc_d"]], self.lane_width, self.lanes)
+        # One batched rollout: every maneuver's mean (eq. 3.5) and both worst-case extremes (3.3).
+        n_worst = len(states_worst)
+        extreme_xi, extreme_u = extreme_starts(states_worst, self.dynamics, self.w_max)
+        starts = np.concatenate([np.repeat(states, 2, axis=0), extreme_xi])
+        references = np.concatenate([refs.reshape(-1, 4), np.full((2 * n_worst, 4), np.nan)])
+        bias = np.concatenate([np.zeros((2 * n_tv, 2)), extreme_u])
+        paths = self.dynamics.rollout(starts, reach_steps, references, bias)
+        mean = paths[: 2 * n_tv, : horizon + 1].reshape(n_tv, 2, horizon + 1, 4)
+        weights = rows[:, [TV_COLUMN["p_lk"], TV_COLUMN["p_lc"]]].astype(float)
+        prediction = TVPrediction(mean, self._covariance(horizon), weights)
+        boxes = boxes_from_extremes(paths[2 * n_tv : 2 * n_tv + n_worst], paths[2 * n_tv + n_worst :])
+        turned = self._turned(states_worst, lengths, widths, (fmpc_offset + self.n_fmpc) * dt)
+        if len(self._reach_cache) >= 4 or any(k[0] != key[0] for k in self._reach_cache):
+            self._reach_cache.clear()  # a new observation: the old entries are stale
+        reach = _TVReach(rows, present, n_tv, lengths, widths, prediction, boxes, turned, horizon)
+        self._reach_cache[key] = reach
+        return reach
 
     def _turned(self, states: np.ndarray, lengths: np.ndarray, widths: np.ndarray, horizon: float):
         """Length and width along and across the road of each TV's body turned by the largest

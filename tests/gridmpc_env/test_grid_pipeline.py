@@ -102,3 +102,22 @@ def test_phantom_rows_count_in_the_worst_case_only() -> None:
     skip[8] = True  # the phantom's row, after the eight TV rows
     skipped = _pipeline().compute(tvs, _plan(1), plan, DT, 1, skip, phantoms=phantom)
     assert np.array_equal(skipped.worst, without.worst)
+
+
+def test_the_tv_half_of_a_step_is_reused_and_equals_a_fresh_computation() -> None:
+    """Within a step the TVs' prediction and worst case depend on the observation alone:
+    a second call around another plan reuses them, with every output what a pipeline that
+    never saw the first call computes; a new observation is computed afresh."""
+    tvs = np.zeros((8, 10))
+    tvs[0] = [1, 52.0, 24.0, 5.25, -0.3, 5.0, 2.0, 0.6, 0.4, 1.75]
+    tvs[1] = [1, 30.0, 29.0, 1.75, 0.0, 4.5, 1.9, 1.0, 0.0, 1.75]
+    pipe = _pipeline()
+    pipe.compute(tvs, _plan(1), _plan(2), DT, 1)
+    again = pipe.compute(tvs, _plan(1), _plan(2, v=20.0), DT, 1)
+    fresh = _pipeline().compute(tvs, _plan(1), _plan(2, v=20.0), DT, 1)
+    for name in ("worst", "boxes", "tv_rows", "pog", "bog"):
+        assert np.array_equal(getattr(again, name), getattr(fresh, name)), name
+    assert np.array_equal(again.prediction.mean, fresh.prediction.mean)
+    moved = tvs.copy()
+    moved[0, 1] += 3.0
+    assert not np.array_equal(pipe.compute(moved, _plan(1), _plan(2), DT, 1).boxes, again.boxes)
