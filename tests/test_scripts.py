@@ -112,3 +112,38 @@ def test_hard_traffic_writes_its_tables_causes_and_plot(tmp_path: Path) -> None:
     assert (tmp_path / "causes.md").read_text().startswith("# SMPC + FMPC")
     assert (tmp_path / "hard.png").stat().st_size > 20_000
     assert hard.main(["--report", "--out", str(tmp_path)]) == 0  # redrawn from the run
+
+
+def test_compare_runs_pairs_episodes_and_gives_the_paired_change(tmp_path: Path, capsys) -> None:
+    """Two runs of the same seeds: the table pairs them by (scenario, agent, seed), leaves
+    out what only one ran or what errored, and gives the paired mean change with its t
+    interval (the closed form for three pairs)."""
+    import csv
+
+    import numpy as np
+    from scipy import stats
+
+    compare = _script("compare_runs")
+    fields = ["scenario", "agent", "seed", "status", "mean_speed", "failsafe_rate", "monitor_violations",
+              "collision_at_fault", "collision", "emergency_steps", "planner_ms_p50"]  # fmt: skip
+    before = [[20.0, 0.1, 0, 0, 0, 0, 2.0], [22.0, 0.0, 1, 0, 1, 2, 3.0], [21.0, 0.2, 0, 0, 0, 0, 4.0]]
+    after = [[19.0, 0.2, 0, 0, 0, 1, 2.5], [21.5, 0.1, 0, 0, 0, 0, 3.5], [20.0, 0.2, 0, 0, 0, 0, 4.5]]
+    for name, values, extra in (("a", before, ["x", "smpc_fmpc", "9", "ok", 30, 0, 0, 0, 0, 0, 1]),
+                                ("b", after, ["x", "smpc_fmpc", "3", "error", 0, 0, 0, 0, 0, 0, 1])):  # fmt: skip
+        (tmp_path / name).mkdir()
+        with (tmp_path / name / "episodes.csv").open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(fields)
+            writer.writerows(["x", "smpc_fmpc", str(seed), "ok", *row] for seed, row in enumerate(values))
+            writer.writerow(extra)  # only in one run (seed 9), or errored (seed 3): left out
+    out = tmp_path / "cmp.md"
+    assert compare.main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out), "--labels", "old,new"]) == 0
+    row = out.read_text().splitlines()[2].split(" | ")
+    diff = np.array([-1.0, -0.5, -1.0])
+    half = stats.t.ppf(0.975, 2) * diff.std(ddof=1) / np.sqrt(3)
+    assert row[2] == "3" and row[3] == "1 / 0" and row[5] == "1 / 0" and row[6] == "2 / 1"
+    assert row[7] == "21.00 / 20.17" and row[8] == f"{diff.mean():+.2f} ± {half:.2f}"
+    assert row[11].startswith("3.00 / 3.50")
+    with pytest.raises(SystemExit) as stop:  # a folder without episodes.csv: named, exit 2
+        compare.main([str(tmp_path / "a"), str(tmp_path / "missing"), "--out", str(out)])
+    assert stop.value.code == 2 and "missing: no episodes.csv" in capsys.readouterr().err
