@@ -164,8 +164,7 @@ class GridMPCAgent:
         if not smpc.feasible and self.settings.keep_lane_retry and d_ref != own_lane:
             # The lane change the lane policy asks for has no room yet: plan to keep the lane
             # (on the same regions) rather than give the step to the failsafe.
-            keep_guess = cruise(self.model, x0, n_s, own_lane, v_ref)
-            keep = self._solve_smpc(x0, grids, own_lane, v_ref, keep_guess, scene)
+            keep = self._keep_lane_smpc(x0, grids, own_lane, v_ref, scene)
             if keep.feasible:
                 smpc = keep
         fmpc: MPCSolution | None = None
@@ -186,8 +185,7 @@ class GridMPCAgent:
                 # leave the step to the failsafe, which brakes. Having waited, it waits
                 # ``lane_change_wait`` before it tries again: tried every step, the steps it is
                 # certified creep the EV toward the line, until neither way is.
-                keep_guess = cruise(self.model, x0, n_s, own_lane, v_ref)
-                keep = self._solve_smpc(x0, grids, own_lane, v_ref, keep_guess, scene)
+                keep = self._keep_lane_smpc(x0, grids, own_lane, v_ref, scene)
                 if keep.feasible:
                     keep_fmpc, keep_grids = self.failsafe.certify(x0, keep.u[0], grids, scene)
                     if keep_fmpc.feasible:
@@ -308,6 +306,11 @@ class GridMPCAgent:
             if governed:
                 v_ref = min(v_ref, self.terminal_sets.governor(x0, end, obstacles, n_s, v_ref, margin))
         return self.smpc.solve(x0, grids.smpc_regions, d_ref, v_ref, guess, rng=self.rng, rear_bound=rear)
+
+    def _keep_lane_smpc(self, x0, grids: PlannerGrids, own_lane: float, v_ref: float, scene: Scene) -> MPCSolution:
+        """The SMPC toward the EV's own lane, on this step's regions: a lane change waits."""
+        guess = cruise(self.model, x0, self.settings.horizon_smpc, own_lane, v_ref)
+        return self._solve_smpc(x0, grids, own_lane, v_ref, guess, scene)
 
     def _guess(self, previous: MPCSolution | None, x0, n: int, d_ref: float, v_ref: float):
         """Shifted previous solution rolled out from x0, or a cruise toward the references."""

@@ -79,6 +79,8 @@ class TerminalSets:
         self.speed_limit = float(env.config.ego.speed_bounds[1])
         self.range_front = float(env.config.observation.grid.range_front)
         self.range_back = float(env.config.observation.grid.range_back)
+        self.plans_unseen = settings.phantoms and env.config.observation.beyond_range == "unknown"
+        """Whether the failsafe plans for what may be beyond the detection range (phantoms)."""
         tv = env.tv_dynamics
         self.v_top = float(tv.v_max[0])
         """The TVs' top speed along the road [m/s]."""
@@ -106,8 +108,7 @@ class TerminalSets:
         behind does. Its row is a measurement, so the worst case adds the measurement error
         (a car counts as seen by its measured centre) and drives it at the TVs' bounds;
         none (0 rows) where the range is known free or ``phantoms`` / ``rear_phantoms`` is off."""
-        wanted = self.settings.phantoms and self.settings.rear_phantoms
-        if not (wanted and self.env.config.observation.beyond_range == "unknown"):
+        if not (self.plans_unseen and self.settings.rear_phantoms):
             return self._phantoms[:0]
         phantom = self._phantoms.copy()
         phantom[:, TV_COLUMN["s"]] = s_now - self.range_back
@@ -125,7 +126,7 @@ class TerminalSets:
         has it already (it depends on the observation alone, not on the grids)."""
         rows = [tvs]
         ends = [s_end(grids, tvs, offset)]
-        if self.settings.phantoms and self.env.config.observation.beyond_range == "unknown":
+        if self.plans_unseen:
             # A car counts as seen by its measured centre: an unseen one's true centre may be
             # this close (the measurement error), and its rear half its length closer.
             centre = s_now + self.range_front - self.noise_s
