@@ -26,15 +26,17 @@ nav:
   - Grids: grids.md
   - Planner: planner.md
   - Benchmark: benchmark.md
-  - Safety: safety.md
+  - Safety:
+      - Safety: safety.md
+      - How the failsafe got here: safety_history.md
   - RL baselines: rl.md
   - Results:
       - Results: results.md
       - Speed: speed.md
       - Planner time: results/planner_time.md
       - Planner time, second run: results/planner_time_run2.md
-      - Hard traffic: hard_traffic.md
-      - Hard traffic, causes: hard_traffic_causes.md
+      - Hard traffic before the failsafe work: hard_traffic.md
+      - Hard traffic before the failsafe work, causes: hard_traffic_causes.md
       - Safety campaign: safety_campaign.md
       - Safety campaign, unruly TVs: safety_campaign_unruly.md
       - Development screen: results/dev_screen_901000.md

@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.atomic import atomic_path, write_text_atomic
-from agents.rl import ModelError, PolicyAgent, check_model, manifest_path, observation_kind, read_manifest
+from agents.rl import ModelError, PolicyAgent, action_map, check_model, manifest_path, observation_kind, read_manifest
 from gridmpc_env.env import unwrap
 from gridmpc_env.wrappers import rl_observation
 
@@ -95,6 +95,7 @@ class OnnxAgent(PolicyAgent):
             raise ModelError(f"ONNX policy not found: {path} (export it with: python scripts/export_onnx.py "
                              f"{Path(model_path).with_suffix('.zip')})")  # fmt: skip
         self.manifest = check_model(path, env)
+        self._action_map = action_map(self.manifest, env)
         spec = self.manifest.get("onnx")
         if not spec:
             raise ModelError(f"manifest {manifest_path(path)} has no 'onnx' section: export the model again")

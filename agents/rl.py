@@ -64,6 +64,29 @@ def interface(env: gym.Env, kind: str = "slots") -> dict[str, Any]:
     }
 
 
+def action_bounds(env: gym.Env) -> dict[str, Any]:
+    """The physical inputs the normalized action [-1, 1]^2 spans in ``env`` (names, low, high)."""
+    actions = unwrap(env).actions
+    return {"names": list(actions.names), "low": actions.low.tolist(), "high": actions.high.tolist()}
+
+
+def action_map(manifest: dict[str, Any], env: gym.Env) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(scale, offset)`` that turn the model's normalized action into ``env``'s for the same
+    physical input, when the env's input bounds contain the model's (highway-env's ego may
+    brake at 8 m/s^2, ours at 6: a policy trained on ours commands the same inputs there);
+    None when the bounds are the same or the model does not record them."""
+    theirs, ours = manifest.get("action_bounds"), action_bounds(env)
+    if theirs is None or theirs == ours:
+        return None
+    low_m, high_m = np.array(theirs["low"]), np.array(theirs["high"])
+    low_e, high_e = np.array(ours["low"]), np.array(ours["high"])
+    if theirs["names"] != ours["names"] or np.any(low_m < low_e) or np.any(high_m > high_e):
+        return None
+    scale = (high_m - low_m) / (high_e - low_e)
+    offset = 2.0 * (low_m - low_e) / (high_e - low_e) + scale - 1.0
+    return scale, offset
+
+
 def interface_digest(env: gym.Env, kind: str = "slots") -> str:
     """Short SHA-256 of :func:`interface` (stable across runs and machines)."""
     return _digest(interface(env, kind))
@@ -140,8 +163,11 @@ def check_model(model_path: str | Path, env: gym.Env) -> dict[str, Any]:
     manifest = read_manifest(path)
     ours = interface(env, observation_kind(manifest))
     digest = _digest(ours)
-    if manifest["interface_digest"] != digest:
-        theirs = manifest.get("interface", {})
+    theirs = manifest.get("interface", {})
+    if manifest["interface_digest"] != digest and not (
+        action_map(manifest, env) is not None
+        and _digest({**ours, "action": theirs.get("action")}) == manifest["interface_digest"]
+    ):
         diff = [f"{k}: model {theirs.get(k)!r} vs env {v!r}" for k, v in ours.items() if theirs.get(k) != v]
         scenario = unwrap(env).config.name
         raise ModelError(
@@ -173,12 +199,19 @@ class PolicyAgent:
     def reset(self) -> None:
         """Nothing to reset: the policies are feed-forward."""
 
+    _action_map: tuple[np.ndarray, np.ndarray] | None = None
+    """The model's normalized action to the env's (:func:`action_map`); None: the same."""
+
     def predict(
         self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:  # fmt: skip
         validate_observation(observation, self._space)
-        return self.action(self.features.observation(observation), deterministic), None
+        action = self.action(self.features.observation(observation), deterministic)
+        if self._action_map is not None:
+            scale, offset = self._action_map
+            action = scale * np.clip(action, -1.0, 1.0) + offset
+        return action, None
 
     def action(self, features: np.ndarray, deterministic: bool = True) -> np.ndarray:
         raise NotImplementedError
@@ -194,6 +227,7 @@ class SB3Agent(PolicyAgent):
 
     def __init__(self, model_path: str | Path, env: gym.Env, torch_threads: int | None = 1) -> None:
         self.manifest = check_model(model_path, env)
+        self._action_map = action_map(self.manifest, env)
         self.features = rl_observation(env, observation_kind(self.manifest))
         self._space = unwrap(env).observer.space()
         algo = self.manifest["algo"]

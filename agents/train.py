@@ -15,8 +15,10 @@ Run: ``gridmpc-train --algo ppo --scenario random_two_lane --timesteps 1000000 -
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shlex
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -29,29 +31,38 @@ import numpy as np
 import gridmpc_env
 from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
-from agents.rl import ALGORITHMS, interface, interface_digest, manifest_path, versions
+from agents.rl import ALGORITHMS, action_bounds, interface, interface_digest, manifest_path, versions
 from gridmpc_env.families import is_family
-from gridmpc_env.mixture import EGO_MODELS, FamilyMixture
+from gridmpc_env.mixture import EGO_MODELS, MIXTURE_ALIAS, TRAINING_MIXTURE, FamilyMixture
 from gridmpc_env.wrappers import OBSERVATIONS, rl_observation
 
 EVAL_SEED = 100_000
 """Evaluation episodes use seeds EVAL_SEED + i: disjoint from the benchmark's (0, 1, ...)."""
 
 HYPERPARAMETERS: dict[str, dict[str, Any]] = {
-    # SB3's defaults where they work; a wider net and longer rollouts for 200-step episodes.
+    # rl-zoo's tuned values for PyBullet locomotion (hyperparams/ppo.yml,
+    # HalfCheetahBulletEnv-v0: gSDE, ReLU, separate 256 x 256 nets, 20 epochs, lambda 0.9),
+    # changed: 8 envs instead of 16 (one core per training); no VecNormalize (our features
+    # are normalized by construction, and the ONNX policy stays a plain forward pass);
     "ppo": {
-        "n_envs": 8, "n_steps": 256, "batch_size": 256, "n_epochs": 10, "learning_rate": 3e-4,
-        "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
-        "policy_kwargs": {"net_arch": [128, 128]},
+        "n_envs": 8, "n_steps": 512, "batch_size": 128, "n_epochs": 20, "learning_rate": 3e-5,
+        "gamma": 0.99, "gae_lambda": 0.9, "clip_range": 0.4, "ent_coef": 0.0, "max_grad_norm": 0.5,
+        "vf_coef": 0.5, "use_sde": True, "sde_sample_freq": 4,
+        "policy_kwargs": {"log_std_init": -2.0, "ortho_init": False, "activation_fn": "relu",
+                          "net_arch": {"pi": [256, 256], "vf": [256, 256]}},
     },
-    # Four envs share one replay buffer; one gradient step per four env steps keeps a
-    # 300k-step budget under 30 min on one core.
+    # rl-zoo's tuned values for PyBullet (hyperparams/sac.yml, HalfCheetahBulletEnv-v0: gSDE,
+    # 400 x 300, gamma 0.98, tau 0.02, 8 gradient steps every 8 steps), changed: 4 envs, so
+    # 8 gradient steps per 32 transitions (rl-zoo: 8 per 8), which keeps a 300k-step budget
+    # within an hour on one core.
     "sac": {
-        "n_envs": 4, "buffer_size": 300_000, "batch_size": 256, "learning_rate": 3e-4, "gamma": 0.99,
-        "tau": 0.005, "learning_starts": 5_000, "train_freq": 1, "gradient_steps": 1,
-        "policy_kwargs": {"net_arch": [256, 256]},
+        "n_envs": 4, "buffer_size": 300_000, "batch_size": 256, "learning_rate": 7.3e-4, "gamma": 0.98,
+        "tau": 0.02, "learning_starts": 10_000, "train_freq": 8, "gradient_steps": 8, "ent_coef": "auto",
+        "use_sde": True, "policy_kwargs": {"log_std_init": -3.0, "net_arch": [400, 300]},
     },
 }  # fmt: skip
+ACTIVATIONS = ("relu", "tanh")
+"""``policy_kwargs.activation_fn`` by name (the manifest is JSON)."""
 
 
 class UserError(ValueError):
@@ -62,7 +73,10 @@ def make_env(scenario: str, observation: str = "road", ego_model: str = "point_m
     """The scenario's env behind the RL observation ``observation`` (``wrappers.OBSERVATIONS``).
     A comma-separated list of families (``family:safety,family:cut_in,...``) is their
     mixture at ``ego_model`` (:class:`gridmpc_env.mixture.FamilyMixture`), which needs the
-    ``road`` observation: its lanes change from episode to episode."""
+    ``road`` observation: its lanes change from episode to episode; ``mixture`` is
+    :data:`gridmpc_env.mixture.TRAINING_MIXTURE`."""
+    if scenario == MIXTURE_ALIAS:
+        scenario = ",".join(TRAINING_MIXTURE)
     if is_family(scenario.split(",")[0]):
         if observation != "road":
             raise ValueError(f"a mixture of families needs --observation road (its roads vary), got '{observation}'")
@@ -120,28 +134,111 @@ def plot_learning_curve(history: list[dict[str, float]], path: Path, title: str)
     save_figure(fig, path)
 
 
+def hyperparameters(
+    algo: str, overrides: dict[str, Any] | None = None, base: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """``base`` (default ``HYPERPARAMETERS[algo]``; ``--hyperparameters-from`` a manifest's)
+    with ``overrides`` (``--set KEY=VALUE``; ``policy_kwargs.KEY`` reaches into the
+    policy's); an unknown key is a UserError that names it."""
+    params = json.loads(json.dumps(HYPERPARAMETERS[algo] if base is None else base))
+    for key, value in (overrides or {}).items():
+        head, _, sub = key.partition(".")
+        if head not in params or (sub and not isinstance(params[head], dict)):
+            known = ", ".join(sorted(params))
+            raise UserError(f"--set {key}: not a hyperparameter of {algo} (known: {known}; policy_kwargs.KEY)")
+        if sub:
+            params[head][sub] = value
+        else:
+            params[head] = value
+    activation = params.get("policy_kwargs", {}).get("activation_fn")
+    if activation is not None and activation not in ACTIVATIONS:
+        raise UserError(f"--set policy_kwargs.activation_fn: '{activation}' is not one of {', '.join(ACTIVATIONS)}")
+    return params
+
+
+def _sb3_kwargs(params: dict[str, Any]) -> dict[str, Any]:
+    """The SB3 constructor's keyword arguments of a JSON hyperparameter set."""
+    import torch
+
+    kwargs = {k: v for k, v in params.items() if k != "n_envs"}
+    policy = dict(kwargs.get("policy_kwargs", {}))
+    if "activation_fn" in policy:
+        policy["activation_fn"] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[policy["activation_fn"]]
+    kwargs["policy_kwargs"] = policy
+    return kwargs
+
+
+def state_dir(out: Path) -> Path:
+    """Where an unfinished training keeps what ``--resume`` needs: ``NAME.state/``."""
+    return out.with_suffix(".state")
+
+
+def _restore(
+    cls: Any, state: Path, vec_env: Any, settings: dict[str, Any]
+) -> tuple[Any, list, dict, list, float] | None:
+    """The model, history, best, resume points and wall time an unfinished training left in
+    ``state``; None if there is none; a UserError if it was trained with other settings."""
+    if not (state / "progress.json").is_file():
+        return None
+    saved = json.loads((state / "progress.json").read_text())
+    if saved["settings"] != settings:
+        differ = [f"{k}: {saved['settings'].get(k)!r} vs {v!r}" for k, v in settings.items()
+                  if saved["settings"].get(k) != v]  # fmt: skip
+        raise UserError(f"--resume: {state} holds a training with other settings ({'; '.join(differ)})")
+    model = cls.load(str(state / "last.zip"), env=vec_env, device="cpu")
+    if settings["algo"] == "sac":
+        model.load_replay_buffer(str(state / "replay_buffer.pkl"))
+    resumed = [*saved["resumed"], int(model.num_timesteps)]
+    return model, saved["history"], saved["best"], resumed, float(saved["wall_s"])
+
+
 def train(
     algo: str, scenario: str, timesteps: int, seed: int, out: Path, eval_freq: int = 50_000, eval_episodes: int = 10,
     threads: int = 1, progress: bool = False, command: str = "", observation: str = "road",
-    ego_model: str = "point_mass",
+    ego_model: str = "point_mass", overrides: dict[str, Any] | None = None, resume: bool = False,
+    base_hyperparameters: dict[str, Any] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
-    """Train, keep the best evaluated checkpoint at ``out`` and write its manifest and curve."""
+    """Train, keep the best evaluated checkpoint at ``out`` and write its manifest and curve.
+
+    At every evaluation the latest model (and SAC's replay buffer) and the history so far
+    go to :func:`state_dir`; ``resume`` continues from there. A resumed training is not
+    bit-identical to an uninterrupted one: the training envs restart their episodes."""
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
     torch.set_num_threads(threads)
-    params = dict(HYPERPARAMETERS[algo])
-    n_envs = params.pop("n_envs")
+    params = hyperparameters(algo, overrides, base_hyperparameters)
+    n_envs = params["n_envs"]
     kwargs = {"scenario": scenario, "observation": observation, "ego_model": ego_model}
     vec_env = make_vec_env(make_env, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
     eval_env = make_env(**kwargs)
     cls = {"ppo": PPO, "sac": SAC}[algo]
-    model = cls("MlpPolicy", vec_env, seed=seed, device="cpu", verbose=0, **params)
-    history: list[dict[str, float]] = []
-    best: dict[str, float] = {}
-    start = time.perf_counter()
+    settings = {"algo": algo, "scenario": scenario, "seed": seed, "observation": observation, "ego_model": ego_model,
+                "hyperparameters": params}  # fmt: skip
+    state = state_dir(out)
+    saved = _restore(cls, state, vec_env, settings) if resume else None
+    if saved is None:
+        if resume and progress:
+            print(f"note: nothing to resume in {state}; training from the start", file=sys.stderr)
+        model = cls("MlpPolicy", vec_env, seed=seed, device="cpu", verbose=0, **_sb3_kwargs(params))
+        history: list[dict[str, float]] = []
+        best: dict[str, float] = {}
+        resumed: list[int] = []
+        wall_before = 0.0
+    else:
+        model, history, best, resumed, wall_before = saved
+    start = time.perf_counter() - wall_before
+
+    def save_state(wall_s: float) -> None:
+        state.mkdir(parents=True, exist_ok=True)
+        save_model_atomic(model, state / "last.zip")
+        if algo == "sac":
+            with atomic_path(state / "replay_buffer.pkl") as tmp:
+                model.save_replay_buffer(tmp)
+        progress_doc = {"settings": settings, "history": history, "best": best, "resumed": resumed, "wall_s": wall_s}
+        write_text_atomic(state / "progress.json", json.dumps(progress_doc, indent=2) + "\n")
 
     def checkpoint() -> None:
         result = {"timesteps": int(model.num_timesteps), "wall_s": time.perf_counter() - start}
@@ -151,6 +248,7 @@ def train(
             best.clear()
             best.update(result)
             save_model_atomic(model, out)
+        save_state(result["wall_s"])
         if progress:
             print(
                 f"{result['timesteps']:>9} steps  return {result['mean_return']:7.1f}  collisions "
@@ -162,7 +260,7 @@ def train(
     class Periodic(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.next_eval = eval_freq
+            self.next_eval = (int(model.num_timesteps) // eval_freq + 1) * eval_freq
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -173,7 +271,9 @@ def train(
     if algo == "ppo" and timesteps < n_envs * params["n_steps"] and progress:
         print(f"note: PPO collects whole rollouts of {n_envs} x {params['n_steps']} steps; "
               f"--timesteps {timesteps} becomes {n_envs * params['n_steps']}", file=sys.stderr)  # fmt: skip
-    model.learn(total_timesteps=timesteps, callback=Periodic())
+    remaining = timesteps - int(model.num_timesteps)
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=Periodic(), reset_num_timesteps=not resumed)
     if not history or history[-1]["timesteps"] != model.num_timesteps:
         checkpoint()
     manifest = {
@@ -185,7 +285,8 @@ def train(
         "train_wall_s": round(time.perf_counter() - start, 1),
         "threads": threads,
         "command": command,
-        "hyperparameters": HYPERPARAMETERS[algo],
+        "hyperparameters": params,
+        "resumed_at": resumed,
         "best": best,
         "eval": {
             "episodes": eval_episodes,
@@ -196,6 +297,7 @@ def train(
         "observation_kind": observation,
         "interface": interface(eval_env, observation),
         "interface_digest": interface_digest(eval_env, observation),
+        "action_bounds": action_bounds(eval_env),
         "observation_space": str(eval_env.observation_space),
         "action_space": str(eval_env.action_space),
         "versions": versions(),
@@ -205,6 +307,7 @@ def train(
     from agents.onnx_policy import export
 
     export(out)  # the policy for runs without torch; it records itself in the manifest
+    shutil.rmtree(state, ignore_errors=True)  # finished: the manifest holds the history
     return json.loads(manifest_path(out).read_text())
 
 
@@ -212,8 +315,9 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description="Train a PPO or SAC baseline on a gridmpc scenario.")
     parser.add_argument("--algo", required=True, help=f"algorithm, one of {', '.join(ALGORITHMS)} (required)")
     parser.add_argument("--scenario", default="random_two_lane",
-                        help="scenario preset name or YAML path, or a comma-separated list of families (their "
-                        "mixture at --ego-model) (default: %(default)s)")  # fmt: skip
+                        help="scenario preset name or YAML path, a comma-separated list of families (their "
+                        f"mixture at --ego-model), or '{MIXTURE_ALIAS}' (the baselines' mixture: "
+                        f"{', '.join(TRAINING_MIXTURE)}) (default: %(default)s)")  # fmt: skip
     parser.add_argument("--timesteps", type=int, required=True, help="training budget in env steps (required)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the training envs and the policy; evaluation "
                         "uses fixed held-out seeds (default: %(default)s)")  # fmt: skip
@@ -230,7 +334,38 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="RL observation: road (the same on any road: lane-relative, the nearest TVs) or "
                         "slots (the committed baselines': per observation slot, road-absolute d) "
                         "(default: %(default)s)")  # fmt: skip
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                        help="override a hyperparameter of the algorithm's defaults (agents/train.py "
+                        "HYPERPARAMETERS; policy_kwargs.KEY for the policy's); VALUE is read as YAML; "
+                        "repeatable (default: none)")  # fmt: skip
+    parser.add_argument("--hyperparameters-from", type=Path, metavar="MANIFEST",
+                        help="start from the hyperparameters a model's manifest records (NAME.json; "
+                        "retrains that model as it was), --set applies on top (default: agents/train.py "
+                        "HYPERPARAMETERS)")  # fmt: skip
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the unfinished training at --out from its last evaluation "
+                        "(NAME.state/, written at every evaluation) (default: start afresh)")  # fmt: skip
     return parser.parse_args(argv)
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to a dict, each VALUE read as YAML (``3e-4``, ``true``, ``[64, 64]``)."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise UserError(f"--set expects KEY=VALUE, got '{item}'")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise UserError(f"--set {key}: '{value}' is not a valid value") from None
+        if isinstance(parsed, str):  # YAML 1.1 reads 3e-4 as a string
+            with contextlib.suppress(ValueError):
+                parsed = float(parsed)
+        out[key] = parsed
+    return out
 
 
 def _validate(args: argparse.Namespace) -> Path:
@@ -239,10 +374,21 @@ def _validate(args: argparse.Namespace) -> Path:
     for name in ("timesteps", "eval_freq", "eval_episodes", "threads"):
         if getattr(args, name) <= 0:
             raise UserError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
-    if is_family(args.scenario.split(",")[0]):
+    if args.scenario == MIXTURE_ALIAS or is_family(args.scenario.split(",")[0]):
         make_env(args.scenario, args.observation, args.ego_model).close()  # a ConfigError names the problem
     else:
         gridmpc_env.check_scenario(args.scenario)  # a ConfigError names the problem
+    args.base_hyperparameters = None
+    if args.hyperparameters_from is not None:
+        try:
+            recorded = json.loads(Path(args.hyperparameters_from).read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise UserError(f"--hyperparameters-from {args.hyperparameters_from}: cannot read it ({err})") from None
+        if recorded.get("algo") != args.algo or "hyperparameters" not in recorded:
+            raise UserError(f"--hyperparameters-from {args.hyperparameters_from}: not a manifest of a "
+                            f"{args.algo} model (algo {recorded.get('algo')!r})")  # fmt: skip
+        args.base_hyperparameters = recorded["hyperparameters"]
+    hyperparameters(args.algo, parse_overrides(args.overrides), args.base_hyperparameters)  # names a bad key
     out = Path(args.out)
     if out.suffix != ".zip":
         raise UserError(f"--out must end in .zip, got '{out}'")
@@ -264,10 +410,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     command = "gridmpc-train " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
-    manifest = train(
-        args.algo, args.scenario, args.timesteps, args.seed, out, args.eval_freq, args.eval_episodes, args.threads,
-        progress=True, command=command, observation=args.observation, ego_model=args.ego_model,
-    )  # fmt: skip
+    try:
+        manifest = train(
+            args.algo, args.scenario, args.timesteps, args.seed, out, args.eval_freq, args.eval_episodes, args.threads,
+            progress=True, command=command, observation=args.observation, ego_model=args.ego_model,
+            overrides=parse_overrides(args.overrides), resume=args.resume,
+            base_hyperparameters=args.base_hyperparameters,
+        )  # fmt: skip
+    except UserError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     best = manifest["best"]
     print(
         f"{out}: best at {best['timesteps']} steps, return {best['mean_return']:.1f}, "

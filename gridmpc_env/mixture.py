@@ -21,6 +21,14 @@ from gridmpc_env._validation import ConfigError
 from gridmpc_env.families import is_family, load_family, parse_family
 
 EGO_MODELS = ("point_mass", "bicycle")
+HARD_FAMILIES = ("cut_in", "braking", "jam_tail", "dense", "mixed")
+TRAINING_MIXTURE = (
+    "family:safety",
+    *(f"family:{name}:tv_bounds={bounds}" for bounds in ("thesis", "realistic") for name in HARD_FAMILIES),
+)
+"""What the RL baselines train on (``--scenario mixture``): the ``safety`` family and the five
+hard families with both TV bound presets, each with the TV behaviours it sweeps."""
+MIXTURE_ALIAS = "mixture"
 
 
 class FamilyMixture(gym.Wrapper):

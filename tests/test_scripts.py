@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,7 @@ def _script(name: str):
     spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 
@@ -147,3 +149,37 @@ def test_compare_runs_pairs_episodes_and_gives_the_paired_change(tmp_path: Path,
     with pytest.raises(SystemExit) as stop:  # a folder without episodes.csv: named, exit 2
         compare.main([str(tmp_path / "a"), str(tmp_path / "missing"), "--out", str(out)])
     assert stop.value.code == 2 and "missing: no episodes.csv" in capsys.readouterr().err
+
+
+def test_train_baselines_trains_every_seed_reports_and_selects(tmp_path: Path) -> None:
+    """Two seeds of a tiny PPO, two at a time: both finish (their manifests at the budget), a
+    second call trains nothing, the report spans both seeds, and --select copies the seed
+    with the better validation return, recording the choice."""
+    driver = _script("train_baselines")
+    config = tmp_path / "plan.yaml"
+    config.write_text(json.dumps({
+        "scenario": "family:safety", "out": str(tmp_path / "runs"), "ego_models": ["point_mass"], "seeds": [0, 1],
+        "eval_episodes": 1,
+        "algos": {"ppo": {"timesteps": 64, "eval_freq": 64,
+                          "set": {"n_envs": 2, "n_steps": 32, "batch_size": 32, "n_epochs": 1}}},
+    }))  # fmt: skip
+    assert driver.main(["--config", str(config), "--jobs", "2"]) == 0
+    runs = driver.load_runs(config)
+    assert [r.status() for r in runs] == ["done", "done"]
+    manifests = [json.loads(r.model.with_suffix(".json").read_text()) for r in runs]
+    assert [m["seed"] for m in manifests] == [0, 1] and all(m["hyperparameters"]["n_steps"] == 32 for m in manifests)
+    report = (tmp_path / "runs" / "training.md").read_text()
+    assert (
+        "`ppo_point_mass_seed0`" in report
+        and "`ppo_point_mass_seed1`" in report
+        and "| ppo | point_mass | 2 |" in report
+    )
+    assert (tmp_path / "runs" / "learning_curves.png").stat().st_size > 20_000
+    assert driver.train_all(runs, 2) == 0  # nothing left to train
+    models = tmp_path / "models"
+    models.mkdir()
+    assert driver.main(["--config", str(config), "--select", "--models", str(models)]) == 0
+    chosen = json.loads((models / "ppo_point_mass.json").read_text())
+    best = max(manifests, key=lambda m: m["best"]["mean_return"])
+    assert chosen["seed"] == best["seed"] and chosen["selected_from"]["chosen"] == f"ppo_point_mass_seed{best['seed']}"
+    assert chosen["onnx"]["file"] == "ppo_point_mass.onnx" and (models / "ppo_point_mass.onnx").is_file()

@@ -20,9 +20,13 @@ def tiny_model(tmp_path_factory) -> Path:
     """A PPO policy trained for one rollout (the CLI smoke test of gridmpc-train)."""
     out = tmp_path_factory.mktemp("model") / "ppo_tiny.zip"
     argv = ["--algo", "ppo", "--scenario", "random_two_lane", "--timesteps", "64", "--seed", "1",
-            "--eval-freq", "64", "--eval-episodes", "1", "--out", str(out)]  # fmt: skip
+            "--eval-freq", "64", "--eval-episodes", "1", "--out", str(out), *SMALL_PPO]  # fmt: skip
     assert train.main(argv) == 0
     return out
+
+
+SMALL_PPO = ["--set", "n_envs=2", "--set", "n_steps=32", "--set", "batch_size=32", "--set", "n_epochs=2"]
+"""A PPO rollout of 64 steps: the CLI smoke tests' budget."""
 
 
 def test_train_writes_model_manifest_and_curve(tiny_model: Path) -> None:
@@ -117,6 +121,9 @@ def test_bench_runs_an_sb3_model_and_refuses_a_mismatch(tiny_model: Path, tmp_pa
         (["--scenario", "nowhere"], "unknown scenario 'nowhere'"),
         (["--out", "model.pt"], "--out must end in .zip"),
         (["--out", "/proc/forbidden/m.zip"], "cannot write to"),
+        (["--set", "n_step=8"], "--set n_step: not a hyperparameter of ppo"),
+        (["--set", "n_steps"], "--set expects KEY=VALUE, got 'n_steps'"),
+        (["--set", "policy_kwargs.activation_fn=gelu"], "'gelu' is not one of relu, tanh"),
     ],
 )
 def test_train_bad_input_is_one_line_and_exit_2(capsys, argv, message) -> None:
@@ -236,7 +243,7 @@ def test_a_road_observation_model_drives_any_lane_count(tiny_model: Path) -> Non
 def test_a_model_trains_on_a_mixture_of_families_and_drives_any_of_them(tmp_path: Path) -> None:
     out = tmp_path / "ppo_mix.zip"
     argv = ["--algo", "ppo", "--scenario", "family:safety,family:cut_in", "--timesteps", "64", "--seed", "2",
-            "--eval-freq", "64", "--eval-episodes", "1", "--out", str(out)]  # fmt: skip
+            "--eval-freq", "64", "--eval-episodes", "1", *SMALL_PPO, "--out", str(out)]  # fmt: skip
     assert train.main(argv) == 0
     manifest = json.loads(out.with_suffix(".json").read_text())
     assert manifest["observation_kind"] == "road" and manifest["interface"]["ego_model"] == "point_mass"
@@ -245,3 +252,88 @@ def test_a_model_trains_on_a_mixture_of_families_and_drives_any_of_them(tmp_path
     for lanes in (2, 3, 4):
         make_agent(f"sb3:{out}", make_env("random_two_lane", {"road": {"lanes": lanes}}))
     assert train.main([*argv[:-1], str(tmp_path / "x.zip"), "--observation", "slots"]) == 2
+
+
+def test_an_interrupted_training_resumes_from_its_last_evaluation(tmp_path: Path, monkeypatch) -> None:
+    """SAC (its replay buffer is part of the state), killed in its second evaluation, then
+    resumed: the history, the best checkpoint and the step count carry over."""
+    out = tmp_path / "sac_tiny.zip"
+    argv = ["--algo", "sac", "--scenario", "random_two_lane", "--seed", "3", "--timesteps", "64", "--out", str(out),
+            "--eval-freq", "32", "--eval-episodes", "1", "--set", "n_envs=1", "--set", "learning_starts=8",
+            "--set", "buffer_size=256", "--set", "batch_size=8",
+            "--set", "policy_kwargs.net_arch=[16, 16]"]  # fmt: skip
+    evaluate = train.evaluate
+    calls: list[int] = []
+
+    def killed_in_the_second(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(train, "evaluate", killed_in_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        train.main(argv)
+    progress = json.loads((train.state_dir(out) / "progress.json").read_text())
+    assert [h["timesteps"] for h in progress["history"]] == [32] and out.is_file()
+    monkeypatch.setattr(train, "evaluate", evaluate)
+    assert train.main([*argv, "--resume"]) == 0
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    assert manifest["timesteps"] == 64 and manifest["resumed_at"] == [32]
+    assert [h["timesteps"] for h in manifest["eval"]["history"]] == [32, 64]
+    assert not train.state_dir(out).exists()  # finished: the manifest holds the history
+    # a state of other settings is refused, naming it
+    train.state_dir(out).mkdir()
+    progress["settings"]["seed"] = 4
+    (train.state_dir(out) / "progress.json").write_text(json.dumps(progress))
+    assert train.main([*argv, "--resume"]) == 2
+
+
+def test_a_model_commands_the_same_physical_input_where_the_env_allows_more() -> None:
+    """highway-env's ego brakes at up to 8 m/s^2, ours at 6: a model trained on ours drives
+    there with its normalized action mapped to the same physical input (closed form)."""
+    from agents.rl import action_bounds, action_map
+    from gridmpc_env.registration import make_env
+
+    ours, stock = make_env("thesis_bicycle_lc"), make_env("highway-fast-v0:lanes_count=3")
+    manifest = {"action_bounds": action_bounds(ours)}
+    scale, offset = action_map(manifest, stock)
+    np.testing.assert_allclose(scale * -1.0 + offset, [2 * (-6 + 8) / 11 - 1, -1.0])  # -6 m/s^2 in [-8, 3]
+    rng = np.random.default_rng(0)
+    for a in rng.uniform(-1, 1, (50, 2)):
+        np.testing.assert_allclose(unwrap(stock).actions.to_physical(scale * a + offset),
+                                   unwrap(ours).actions.to_physical(a), atol=1e-12)  # fmt: skip
+    assert action_map(manifest, ours) is None  # the same bounds: nothing to map
+    assert action_map({"action_bounds": action_bounds(stock)}, ours) is None  # ours cannot brake at 8
+
+
+def test_a_bicycle_road_model_drives_highway_envs_traffic(tmp_path: Path) -> None:
+    out = tmp_path / "ppo_bike.zip"
+    argv = ["--algo", "ppo", "--scenario", "family:safety", "--ego-model", "bicycle", "--timesteps", "64",
+            "--eval-freq", "64", "--eval-episodes", "1", *SMALL_PPO, "--out", str(out)]  # fmt: skip
+    assert train.main(argv) == 0
+    from gridmpc_env.registration import make_env
+
+    env = make_env("highway-fast-v0:lanes_count=4")
+    for name in (f"sb3:{out}",):
+        agent = make_agent(name, env)
+        obs, _ = env.reset(seed=0)
+        action, _ = agent.predict(obs)
+        assert agent._action_map is not None and np.all(np.abs(action) <= 1.0)
+        env.step(action)
+    with pytest.raises(ModelError, match="ego_model: model 'bicycle' vs env 'point_mass'"):
+        make_agent(f"sb3:{out}", make_env("random_two_lane"))
+
+
+def test_hyperparameters_from_a_manifest_retrain_a_model_as_it_was(tiny_model: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "again.zip"
+    argv = ["--algo", "ppo", "--scenario", "random_two_lane", "--timesteps", "64", "--eval-freq", "64",
+            "--eval-episodes", "1", "--out", str(out),
+            "--hyperparameters-from", str(tiny_model.with_suffix(".json"))]  # fmt: skip
+    assert train.main(argv) == 0
+    first, again = (json.loads(p.with_suffix(".json").read_text()) for p in (tiny_model, out))
+    assert again["hyperparameters"] == first["hyperparameters"] and again["hyperparameters"]["n_steps"] == 32
+    assert train.main([*argv[:-1], str(tmp_path / "nowhere.json")]) == 2
+    assert "cannot read it" in capsys.readouterr().err
+    assert train.main([*argv[:1], "sac", *argv[2:]]) == 2
+    assert "not a manifest of a sac model (algo 'ppo')" in capsys.readouterr().err

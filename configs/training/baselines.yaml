@@ -1,0 +1,15 @@
+# The RL baselines (issue 16): PPO and SAC on the training mixture (gridmpc_env.mixture:
+# the safety family and the five hard families with both TV bound presets), per EV model,
+# three training seeds each. Hyperparameters: agents/train.py HYPERPARAMETERS (rl-zoo's,
+# with the changes it lists). Validation: the held-out seeds 100000.. of the mixture;
+# the benchmark's seeds (0.., 1000.., 4000..) are never trained or selected on.
+# Run: python scripts/train_baselines.py --jobs 2 (resumes unfinished runs), then
+#      python scripts/train_baselines.py --report
+scenario: mixture
+out: models/runs
+ego_models: [point_mass, bicycle]
+seeds: [0, 1, 2]
+eval_episodes: 50
+algos:
+  ppo: {timesteps: 1000000, eval_freq: 50000}
+  sac: {timesteps: 300000, eval_freq: 25000}
