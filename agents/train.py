@@ -33,7 +33,7 @@ from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
 from agents.rl import ALGORITHMS, action_bounds, interface, interface_digest, manifest_path, versions
 from gridmpc_env.families import is_family
-from gridmpc_env.mixture import EGO_MODELS, MIXTURE_ALIAS, TRAINING_MIXTURE, FamilyMixture
+from gridmpc_env.mixture import EGO_MODELS, MIXTURE_ALIAS, TRAINING_MIXTURE, TRAINING_SEEDS, FamilyMixture
 from gridmpc_env.wrappers import OBSERVATIONS, rl_observation
 
 EVAL_SEED = 100_000
@@ -212,7 +212,8 @@ def train(
     params = hyperparameters(algo, overrides, base_hyperparameters)
     n_envs = params["n_envs"]
     kwargs = {"scenario": scenario, "observation": observation, "ego_model": ego_model}
-    vec_env = make_vec_env(make_env, n_envs=n_envs, seed=seed, env_kwargs=kwargs)
+    # the training envs' first episodes too stay apart from every evaluation seed
+    vec_env = make_vec_env(make_env, n_envs=n_envs, seed=TRAINING_SEEDS + 1000 * seed, env_kwargs=kwargs)
     eval_env = make_env(**kwargs)
     cls = {"ppo": PPO, "sac": SAC}[algo]
     settings = {"algo": algo, "scenario": scenario, "seed": seed, "observation": observation, "ego_model": ego_model,

@@ -29,6 +29,9 @@ TRAINING_MIXTURE = (
 """What the RL baselines train on (``--scenario mixture``): the ``safety`` family and the five
 hard families with both TV bound presets, each with the TV behaviours it sweeps."""
 MIXTURE_ALIAS = "mixture"
+TRAINING_SEEDS = 10_000_000
+"""Unseeded resets draw episode seeds from [TRAINING_SEEDS, 2^31): training episodes stay
+apart from every benchmark, development and validation seed (all below)."""
 
 
 class FamilyMixture(gym.Wrapper):
@@ -68,7 +71,7 @@ class FamilyMixture(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
             self._stream = np.random.default_rng(seed)
-        episode_seed = int(self._stream.integers(2**31 - 1)) if seed is None else int(seed)
+        episode_seed = int(self._stream.integers(TRAINING_SEEDS, 2**31 - 1)) if seed is None else int(seed)
         self.env.close()
         self.env = self._build(episode_seed)
         obs, info = self.env.reset(seed=episode_seed, options=options)

@@ -7,7 +7,7 @@ import pytest
 
 from gridmpc_env import ConfigError
 from gridmpc_env.env import unwrap
-from gridmpc_env.mixture import FamilyMixture
+from gridmpc_env.mixture import TRAINING_SEEDS, FamilyMixture
 from gridmpc_env.wrappers import RoadObservation
 
 FAMILIES = ["family:safety", "family:cut_in", "family:braking:tv_bounds=realistic", "family:dense"]
@@ -28,6 +28,8 @@ def test_each_episode_draws_a_family_at_the_fixed_ev_model_and_the_seed_repeats_
     env.reset(seed=5)
     _, b = env.reset()
     assert a["mixture"] == b["mixture"]
+    # unseeded episodes (training) stay apart from every benchmark and validation seed
+    assert all(env.reset()[1]["mixture"]["seed"] >= TRAINING_SEEDS for _ in range(20))
     lanes = {env.reset(seed=s)[1]["mixture"]["lanes"] for s in range(20)}
     assert len(lanes) > 1  # the road changes under one observation
 
