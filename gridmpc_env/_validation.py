@@ -9,6 +9,7 @@ value types on the way. Range checks live in each class's ``__post_init__``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -44,8 +45,7 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "", *, fixed
         data = {}
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path or 'config'}: expected a mapping, got {type(data).__name__}")
-    hints = get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls) if f.metadata.get("config", True)]  # type: ignore[arg-type]
+    hints, names = _fields(cls)  # type: ignore[arg-type]  # classes are hashable
     for key in data:
         if key not in names:
             raise ConfigError(f"unknown config key '{_join(path, str(key))}' (valid keys: {', '.join(names)})")
@@ -55,6 +55,14 @@ def build(cls: type[T], data: Mapping[str, Any] | None, path: str = "", *, fixed
         return cls(**kwargs)
     except ConfigError as err:
         raise ConfigError(_prefix(path, str(err))) from None
+
+
+@functools.cache
+def _fields(cls: type) -> tuple[dict[str, Any], list[str]]:
+    """The type hints and config keys of a settings dataclass, read once per class
+    (``get_type_hints`` evaluates every annotation anew: most of an env's construction)."""
+    names = [f.name for f in dataclasses.fields(cls) if f.metadata.get("config", True)]
+    return get_type_hints(cls), names
 
 
 def coerce(hint: Any, value: Any, path: str) -> Any:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import functools
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
@@ -61,9 +63,18 @@ def resolve_config(kind: str, name_or_path: str | Path, what: str) -> Path:
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
-    """Load a YAML mapping with ``yaml.safe_load``; an empty file is an empty mapping."""
+    """Load a YAML mapping with ``yaml.safe_load``; an empty file is an empty mapping.
+
+    Parsed once per file version (path, modification time, size): a training env rebuilds
+    its scenario at every reset, and parsing was a fifth of that. The caller gets a copy."""
+    stat = path.stat()
+    return copy.deepcopy(_parse_yaml(str(path), stat.st_mtime_ns, stat.st_size))
+
+
+@functools.lru_cache(maxsize=256)
+def _parse_yaml(path: str, mtime_ns: int, size: int) -> dict[str, Any]:
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(Path(path).read_text())
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML ({err})") from None
     if data is None:

@@ -116,3 +116,18 @@ def test_bad_render_mode() -> None:
 def test_an_integer_key_refuses_nan_and_infinity_by_name(value: float) -> None:
     with pytest.raises(ValueError, match=r"policy_frequency: expected an integer"):
         EnvConfig.from_dict({"policy_frequency": value})
+
+
+def test_a_yaml_file_is_parsed_once_per_version_and_every_reader_gets_its_own_copy(tmp_path) -> None:
+    import os
+
+    from gridmpc_env.scenarios import read_yaml
+
+    path = tmp_path / "s.yaml"
+    path.write_text("road: {lanes: 3}\n")
+    first = read_yaml(path)
+    first["road"]["lanes"] = 99  # a caller's change stays its own
+    assert read_yaml(path) == {"road": {"lanes": 3}}
+    path.write_text("road: {lanes: 4, curvature: 0.001}\n")
+    os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 1_000_000))
+    assert read_yaml(path) == {"road": {"lanes": 4, "curvature": 0.001}}  # a new version is read anew
