@@ -43,7 +43,8 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
     # rl-zoo's tuned values for PyBullet locomotion (hyperparams/ppo.yml,
     # HalfCheetahBulletEnv-v0: gSDE, ReLU, separate 256 x 256 nets, 20 epochs, lambda 0.9),
     # changed: 8 envs instead of 16 (one core per training); no VecNormalize (our features
-    # are normalized by construction, and the ONNX policy stays a plain forward pass);
+    # are normalized by construction, and the ONNX policy stays a plain forward pass). Its
+    # learning rate beat SB3's 3e-4 on the validation seeds (docs/rl.md).
     "ppo": {
         "n_envs": 8, "n_steps": 512, "batch_size": 128, "n_epochs": 20, "learning_rate": 3e-5,
         "gamma": 0.99, "gae_lambda": 0.9, "clip_range": 0.4, "ent_coef": 0.0, "max_grad_norm": 0.5,
