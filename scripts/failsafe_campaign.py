@@ -106,7 +106,24 @@ def totals(figures: dict[str, Any], agent: str = "smpc_fmpc") -> dict[str, Any]:
     return out
 
 
-def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict[str, float], seeds: str) -> str:
+def report_data(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict[str, Any], seeds: str) -> dict:
+    """Everything the report shows (``failsafe.json``): the tables' figures and the lines
+    of every errored episode, SMPC + FMPC collision and flagged episode."""
+    ours = [r for r in rows if r["agent"] == "smpc_fmpc" and r.get("status") == "ok"]
+    hits = [r for r in ours if campaign_report.number(r, "collision") > 0]
+    return {
+        "figures": figures, "totals": totals(figures), "wall": wall, "seeds": seeds,
+        "errors": campaign_report.errors(rows),
+        "collisions": [f"{r['scenario'].replace('family:', '')} seed {r['seed']} ({r.get('ego_model', '')}): "
+                       f"{r.get('collision_kind', '')}, {_fault(r)}, "
+                       f"{r.get('collision_cause', '') or 'no cause recorded'}" for r in hits],
+        "causes": campaign_report.cause_lines(rows, "smpc_fmpc"),
+    }  # fmt: skip
+
+
+def markdown(data: dict[str, Any]) -> str:
+    """``failsafe.md`` from :func:`report_data` (the committed ``failsafe.json`` gives the committed page)."""
+    figures, wall = data["figures"], data["wall"]
     lines = ["| family | TV behaviour | TV bounds | agent | " + " | ".join(COLUMNS) + " |",
              "|---|---|---|---|" + "---|" * len(COLUMNS)]  # fmt: skip
     for scenario, agents in figures.items():
@@ -115,28 +132,26 @@ def markdown(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: dict
             lines.append(f"| {family} | {behaviour} | {bounds} | {AGENT_NAMES.get(agent, agent)} | "
                          + " | ".join(row_cells(t)) + " |")  # fmt: skip
     out = ["# The failsafe campaign", "",
-           f"Seeds {seeds}. Collisions count episodes (an episode ends at its first); flagged: episodes with a "
-           "safety-monitor violation; the brackets give the 95 % Wilson upper bound of the rate.", "",
+           f"Seeds {data['seeds']}. Collisions count episodes (an episode ends at its first); flagged: episodes "
+           "with a safety-monitor violation; the brackets give the 95 % Wilson upper bound of the rate.", "",
            "## SMPC + FMPC, summed per TV bound set", "",
            "| TV bounds | episodes | errors | at fault (95 % upper) | not at fault | flagged (95 % upper) | "
            "emergency steps | mean speed [m/s] | failsafe rate |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    for bounds, s in totals(figures).items():
+    for bounds, s in data["totals"].items():
         out.append(f"| {bounds} | {s['episodes']} | {s['errors']} | {s['at_fault']} ({_pct(s['at_fault_upper'])}) | "
                    f"{s['not_at_fault']} | {s['flagged']} ({_pct(s['flagged_upper'])}) | {s['emergency_steps']:.0f} | "
                    f"{s['mean_speed']:.1f} | {s['failsafe_rate']:.3f} |")  # fmt: skip
     out += ["", "## Per family, TV behaviour and bound set", "", summary(figures), "",
             "## Every agent", "", "\n".join(lines), ""]  # fmt: skip
-    errored = campaign_report.errors(rows)
-    out += [f"**Errored episodes: {len(errored)}.**", *[f"- {line}" for line in errored], ""]
-    ours = [r for r in rows if r["agent"] == "smpc_fmpc" and r.get("status") == "ok"]
-    hits = [r for r in ours if campaign_report.number(r, "collision") > 0]
-    out += [f"**SMPC + FMPC collisions: {len(hits)}** (each with its cause):", ""]
-    out += [f"- {r['scenario'].replace('family:', '')} seed {r['seed']} ({r.get('ego_model', '')}): "
-            f"{r.get('collision_kind', '')}, {_fault(r)}, {r.get('collision_cause', '') or 'no cause recorded'}"
-            for r in hits]  # fmt: skip
-    lines = campaign_report.cause_lines(rows, "smpc_fmpc")
-    out += ["", f"**SMPC + FMPC episodes with a monitor violation or an at-fault collision: {len(lines)}**", ""]
-    out += [f"- {line}" for line in lines]
+    out += [f"**Errored episodes: {len(data['errors'])}.**", *[f"- {line}" for line in data["errors"]], ""]
+    out += [f"**SMPC + FMPC collisions: {len(data['collisions'])}** (each with its cause):", ""]
+    out += [f"- {line}" for line in data["collisions"]]
+    out += [
+        "",
+        f"**SMPC + FMPC episodes with a monitor violation or an at-fault collision: {len(data['causes'])}**",
+        "",
+    ]
+    out += [f"- {line}" for line in data["causes"]]
     if wall["episodes"] > 0 and math.isfinite(wall["seconds"]):
         rate = wall["episodes"] / max(wall["seconds"], 1e-9) * 60
         executor = wall.get("executor", "local")
@@ -192,11 +207,10 @@ def write_report(out: Path, wall: dict[str, Any], suite: str = "failsafe") -> st
     figures = campaign_report.table(rows, expand_families(list(spec.scenarios)), spec.agents)
     seeds = sorted({int(r["seed"]) for r in rows}) if rows else []
     seed_text = f"{seeds[0]}-{seeds[-1]}" if seeds else "none"
-    text = markdown(rows, figures, wall, seed_text)
+    data = report_data(rows, figures, wall, seed_text)
+    text = markdown(data)
     write_text_atomic(out / "failsafe.md", text)
-    summary_data = {"figures": figures, "totals": totals(figures), "wall": wall, "seeds": seed_text,
-                    "errors": campaign_report.errors(rows)}  # fmt: skip
-    write_text_atomic(out / "failsafe.json", json.dumps(summary_data, indent=2, allow_nan=True))
+    write_text_atomic(out / "failsafe.json", json.dumps(data, indent=2, allow_nan=True))
     plot(figures, out / "failsafe.png")
     return text
 

@@ -183,3 +183,18 @@ def test_train_baselines_trains_every_seed_reports_and_selects(tmp_path: Path) -
     best = max(manifests, key=lambda m: m["best"]["mean_return"])
     assert chosen["seed"] == best["seed"] and chosen["selected_from"]["chosen"] == f"ppo_point_mass_seed{best['seed']}"
     assert chosen["onnx"]["file"] == "ppo_point_mass.onnx" and (models / "ppo_point_mass.onnx").is_file()
+
+
+def test_the_failsafe_report_is_what_its_json_makes(tmp_path: Path) -> None:
+    """The campaign's page comes from failsafe.json alone, so a committed report can be
+    checked against its committed JSON."""
+    from agents import benchmark
+
+    campaign = _script("failsafe_campaign")
+    scenario = "family:cut_in:tv_bounds=thesis:tv_behaviour=responsible"
+    assert benchmark.main(["--scenarios", scenario, "--agents", "idm", "--episodes", "2", "--seed", "4000",
+                           "--workers", "1", "--out", str(tmp_path)]) == 0  # fmt: skip
+    text = campaign.write_report(tmp_path, {"episodes": 2, "seconds": 6.0, "workers": 1})
+    data = json.loads((tmp_path / "failsafe.json").read_text())
+    assert campaign.markdown(data) == text == (tmp_path / "failsafe.md").read_text()
+    assert "| cut_in | responsible | thesis | IDM / MOBIL | 2 | 0 |" in text and "Seeds 4000-4001." in text
