@@ -39,6 +39,10 @@ nav:
       - Hard traffic before the failsafe work, causes: hard_traffic_causes.md
       - Safety campaign: safety_campaign.md
       - Safety campaign, unruly TVs: safety_campaign_unruly.md
-      - Development screen: results/dev_screen_901000.md
+      - Development screen: results/dev_screen_911000.md
+      - Development screen, earlier: results/dev_screen_901000.md
+      - Price of the last failsafe additions: results/rear_phantoms_thesis.md
+      - Price, realistic bounds: results/rear_phantoms_realistic.md
+      - Failsafe run on seeds 3000-3999 (stopped): results/failsafe_3000_partial.md
   - Architecture: architecture.md
   - Changelog: changelog.md

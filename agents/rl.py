@@ -37,6 +37,13 @@ class ModelError(ValueError):
     """A model file that is missing, unreadable, or made for another env interface."""
 
 
+RL_EXTRA_HINT = (
+    "pip install '.[rl]' (on a machine without a GPU first: pip install torch --index-url "
+    "https://download.pytorch.org/whl/cpu)"
+)
+"""How to get torch and stable-baselines3, for the errors that need them."""
+
+
 def interface(env: gym.Env, kind: str = "slots") -> dict[str, Any]:
     """What a policy depends on: observation layout, EV model and bounds, dt; with the
     ``slots`` observation also the lanes (its features place TVs on the road's d), with
@@ -231,7 +238,12 @@ class SB3Agent(PolicyAgent):
         self.features = rl_observation(env, observation_kind(self.manifest))
         self._space = unwrap(env).observer.space()
         algo = self.manifest["algo"]
-        import torch
+        try:
+            import stable_baselines3  # noqa: F401
+            import torch
+        except ImportError as err:
+            raise ModelError(f"sb3:{model_path} needs the rl extra (torch, stable-baselines3; {err.name} is "
+                             f"missing): {RL_EXTRA_HINT}") from None  # fmt: skip
 
         if torch_threads is not None:
             # One observation per call: intra-op threads only add overhead (7 ms instead of

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import json
 import shlex
 import shutil
@@ -31,7 +32,7 @@ import numpy as np
 import gridmpc_env
 from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
-from agents.rl import ALGORITHMS, action_bounds, interface, interface_digest, manifest_path, versions
+from agents.rl import ALGORITHMS, RL_EXTRA_HINT, action_bounds, interface, interface_digest, manifest_path, versions
 from gridmpc_env.families import is_family
 from gridmpc_env.mixture import EGO_MODELS, MIXTURE_ALIAS, TRAINING_MIXTURE, TRAINING_SEEDS, FamilyMixture
 from gridmpc_env.wrappers import OBSERVATIONS, rl_observation
@@ -406,6 +407,11 @@ def _validate(args: argparse.Namespace) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parse(argv)
+    missing = [name for name in ("torch", "stable_baselines3") if importlib.util.find_spec(name) is None]
+    if missing:
+        print(f"error: gridmpc-train needs the rl extra ({', '.join(missing)} missing): {RL_EXTRA_HINT}",
+              file=sys.stderr)  # fmt: skip
+        return 2
     try:
         out = _validate(args)
     except ValueError as err:

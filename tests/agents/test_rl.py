@@ -337,3 +337,22 @@ def test_hyperparameters_from_a_manifest_retrain_a_model_as_it_was(tiny_model: P
     assert "cannot read it" in capsys.readouterr().err
     assert train.main([*argv[:1], "sac", *argv[2:]]) == 2
     assert "not a manifest of a sac model (algo 'ppo')" in capsys.readouterr().err
+
+
+def test_without_the_rl_extra_training_and_sb3_agents_say_what_to_install(
+    tiny_model: Path, monkeypatch, capsys
+) -> None:
+    import importlib.util
+    import sys
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "torch" else find_spec(name, *a))
+    assert train.main(["--algo", "ppo", "--timesteps", "64", "--out", "/tmp/never-written.zip"]) == 2
+    err = capsys.readouterr().err
+    assert "needs the rl extra (torch missing): pip install '.[rl]'" in err and len(err.strip().splitlines()) == 1
+    monkeypatch.undo()
+    monkeypatch.setitem(sys.modules, "torch", None)  # import torch now raises ImportError
+    from gridmpc_env.registration import make_env
+
+    with pytest.raises(ModelError, match=r"needs the rl extra .* torch is missing"):
+        make_agent(f"sb3:{tiny_model}", make_env("random_two_lane"))
