@@ -198,3 +198,14 @@ def test_the_failsafe_report_is_what_its_json_makes(tmp_path: Path) -> None:
     data = json.loads((tmp_path / "failsafe.json").read_text())
     assert campaign.markdown(data) == text == (tmp_path / "failsafe.md").read_text()
     assert "| cut_in | responsible | thesis | IDM / MOBIL | 2 | 0 |" in text and "Seeds 4000-4001." in text
+
+
+def test_executor_throughput_times_both_executors_on_the_same_episodes(tmp_path: Path) -> None:
+    pytest.importorskip("ray", reason="the 'ray' extra is not installed (pip install 'gridmpc[ray]')")
+    throughput = _script("executor_throughput")
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text("scenarios: [thesis_linear_lk]\nagents: [idm]\nepisodes: 2\nseed: 920000\nworkers: 2\n")
+    argv = ["--suite", str(suite), "--episodes", "2", "--rounds", "1", "--ray-address", "none", "--out", str(tmp_path)]
+    assert throughput.main(argv) == 0  # 0: both executors wrote the same episodes
+    text = (tmp_path / "throughput.md").read_text()
+    assert "| 1 | local | 2 |" in text and "| 1 | ray | 2 |" in text and "Ray / local" in text
