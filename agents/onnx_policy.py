@@ -25,7 +25,16 @@ import gymnasium as gym
 import numpy as np
 
 from agents.atomic import atomic_path, write_text_atomic
-from agents.rl import ModelError, PolicyAgent, action_map, check_model, manifest_path, observation_kind, read_manifest
+from agents.rl import (
+    ModelError,
+    PolicyAgent,
+    action_map,
+    algorithm_class,
+    check_model,
+    manifest_path,
+    observation_kind,
+    read_manifest,
+)
 from gridmpc_env.env import unwrap
 from gridmpc_env.wrappers import rl_observation
 
@@ -41,12 +50,10 @@ def export(model_path: str | Path) -> Path:
     """Write ``NAME.onnx`` beside ``NAME.zip`` and record it in the manifest (needs the
     ``rl`` extra: torch, stable-baselines3, onnx)."""
     import torch
-    from stable_baselines3 import PPO, SAC
 
     model_path = Path(model_path)
     manifest = read_manifest(model_path)
-    cls: type[PPO] | type[SAC] = PPO if manifest["algo"] == "ppo" else SAC
-    model = cls.load(str(model_path), device="cpu")
+    model = algorithm_class(manifest["algo"]).load(str(model_path), device="cpu")
     policy = model.policy.eval()
 
     class Deterministic(torch.nn.Module):

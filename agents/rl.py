@@ -27,9 +27,12 @@ from gridmpc_env.env import unwrap
 from gridmpc_env.observation import validate_observation
 from gridmpc_env.wrappers import ROAD_NEAREST, RLObservation, RoadObservation, rl_observation
 
-ALGORITHMS = ("ppo", "sac")
-"""SB3 algorithms the trainer and the runner know."""
-BASELINE_NAMES = ALGORITHMS
+ALGORITHMS = ("ppo", "sac", "tqc")
+"""Algorithms the trainer and the runner know: stable-baselines3's PPO and SAC, and
+sb3-contrib's TQC (SAC with a distributional critic that drops the top quantiles)."""
+OFF_POLICY = ("sac", "tqc")
+"""Algorithms with a replay buffer (part of a training's state) and a tanh-squashed actor."""
+BASELINE_NAMES = ("ppo", "sac")
 """Agent names of the committed baselines: ``ppo`` / ``sac`` pick ``models/<algo>_<ev model>.zip``."""
 
 
@@ -104,7 +107,7 @@ def _digest(fields: dict[str, Any]) -> str:
 
 
 def versions() -> dict[str, str]:
-    names = ("gridmpc", "stable-baselines3", "torch", "gymnasium", "highway-env", "numpy")
+    names = ("gridmpc", "stable-baselines3", "sb3-contrib", "torch", "gymnasium", "highway-env", "numpy")
     found = {}
     for name in names:
         try:
@@ -189,10 +192,18 @@ def _load_model(path: str, algo: str, mtime_ns: int) -> Any:
     """The SB3 model at ``path``, loaded once per process (the runner builds an agent per
     episode; the policies are stateless, so agents can share it). ``mtime_ns`` keys a
     retrained file to a fresh load."""
+    return algorithm_class(algo).load(path, device="cpu")
+
+
+def algorithm_class(algo: str) -> Any:
+    """The SB3 (or sb3-contrib) class of ``algo``."""
+    if algo == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
     from stable_baselines3 import PPO, SAC
 
-    cls: type[PPO] | type[SAC] = PPO if algo == "ppo" else SAC
-    return cls.load(path, device="cpu")
+    return {"ppo": PPO, "sac": SAC}[algo]
 
 
 class PolicyAgent:

@@ -1,4 +1,4 @@
-"""``gridmpc-train``: train a PPO or SAC baseline on a scenario through an RL observation
+"""``gridmpc-train``: train a PPO, SAC or TQC baseline on a scenario through an RL observation
 (``--observation road``, the default, or ``slots``, the committed baselines').
 
 Vectorized training envs, a periodic deterministic evaluation on fixed held-out seeds
@@ -32,7 +32,17 @@ import numpy as np
 import gridmpc_env
 from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
-from agents.rl import ALGORITHMS, RL_EXTRA_HINT, action_bounds, interface, interface_digest, manifest_path, versions
+from agents.rl import (
+    ALGORITHMS,
+    OFF_POLICY,
+    RL_EXTRA_HINT,
+    action_bounds,
+    algorithm_class,
+    interface,
+    interface_digest,
+    manifest_path,
+    versions,
+)
 from gridmpc_env.families import is_family
 from gridmpc_env.mixture import EGO_MODELS, MIXTURE_ALIAS, TRAINING_MIXTURE, TRAINING_SEEDS, FamilyMixture
 from gridmpc_env.wrappers import OBSERVATIONS, rl_observation
@@ -61,6 +71,14 @@ HYPERPARAMETERS: dict[str, dict[str, Any]] = {
         "n_envs": 4, "buffer_size": 300_000, "batch_size": 256, "learning_rate": 7.3e-4, "gamma": 0.98,
         "tau": 0.02, "learning_starts": 10_000, "train_freq": 8, "gradient_steps": 8, "ent_coef": "auto",
         "use_sde": True, "policy_kwargs": {"log_std_init": -3.0, "net_arch": [400, 300]},
+    },
+    # rl-zoo's tuned values for PyBullet (hyperparams/tqc.yml, HalfCheetahBulletEnv-v0: SAC's, with
+    # sb3-contrib's default 2 critics of 25 quantiles, 2 dropped per net), changed as SAC's.
+    "tqc": {
+        "n_envs": 4, "buffer_size": 300_000, "batch_size": 256, "learning_rate": 7.3e-4, "gamma": 0.98,
+        "tau": 0.02, "learning_starts": 10_000, "train_freq": 8, "gradient_steps": 8, "ent_coef": "auto",
+        "use_sde": True, "top_quantiles_to_drop_per_net": 2,
+        "policy_kwargs": {"log_std_init": -3.0, "net_arch": [400, 300], "n_quantiles": 25, "n_critics": 2},
     },
 }  # fmt: skip
 ACTIVATIONS = ("relu", "tanh")
@@ -188,7 +206,7 @@ def _restore(
                   if saved["settings"].get(k) != v]  # fmt: skip
         raise UserError(f"--resume: {state} holds a training with other settings ({'; '.join(differ)})")
     model = cls.load(str(state / "last.zip"), env=vec_env, device="cpu")
-    if settings["algo"] == "sac":
+    if settings["algo"] in OFF_POLICY:
         model.load_replay_buffer(str(state / "replay_buffer.pkl"))
     resumed = [*saved["resumed"], int(model.num_timesteps)]
     return model, saved["history"], saved["best"], resumed, float(saved["wall_s"])
@@ -202,11 +220,10 @@ def train(
 ) -> dict[str, Any]:  # fmt: skip
     """Train, keep the best evaluated checkpoint at ``out`` and write its manifest and curve.
 
-    At every evaluation the latest model (and SAC's replay buffer) and the history so far
+    At every evaluation the latest model (and an off-policy algorithm's replay buffer) and the history so far
     go to :func:`state_dir`; ``resume`` continues from there. A resumed training is not
     bit-identical to an uninterrupted one: the training envs restart their episodes."""
     import torch
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -217,7 +234,7 @@ def train(
     # the training envs' first episodes too stay apart from every evaluation seed
     vec_env = make_vec_env(make_env, n_envs=n_envs, seed=TRAINING_SEEDS + 1000 * seed, env_kwargs=kwargs)
     eval_env = make_env(**kwargs)
-    cls = {"ppo": PPO, "sac": SAC}[algo]
+    cls = algorithm_class(algo)
     settings = {"algo": algo, "scenario": scenario, "seed": seed, "observation": observation, "ego_model": ego_model,
                 "hyperparameters": params}  # fmt: skip
     state = state_dir(out)
@@ -237,7 +254,7 @@ def train(
     def save_state(wall_s: float) -> None:
         state.mkdir(parents=True, exist_ok=True)
         save_model_atomic(model, state / "last.zip")
-        if algo == "sac":
+        if algo in OFF_POLICY:
             with atomic_path(state / "replay_buffer.pkl") as tmp:
                 model.save_replay_buffer(tmp)
         progress_doc = {"settings": settings, "history": history, "best": best, "resumed": resumed, "wall_s": wall_s}
@@ -315,7 +332,7 @@ def train(
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description="Train a PPO or SAC baseline on a gridmpc scenario.")
+    parser = argparse.ArgumentParser(description="Train a PPO, SAC or TQC baseline on a gridmpc scenario.")
     parser.add_argument("--algo", required=True, help=f"algorithm, one of {', '.join(ALGORITHMS)} (required)")
     parser.add_argument("--scenario", default="random_two_lane",
                         help="scenario preset name or YAML path, a comma-separated list of families (their "
@@ -407,7 +424,8 @@ def _validate(args: argparse.Namespace) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parse(argv)
-    missing = [name for name in ("torch", "stable_baselines3") if importlib.util.find_spec(name) is None]
+    needed = ("torch", "stable_baselines3", "sb3_contrib") if args.algo == "tqc" else ("torch", "stable_baselines3")
+    missing = [name for name in needed if importlib.util.find_spec(name) is None]
     if missing:
         print(f"error: gridmpc-train needs the rl extra ({', '.join(missing)} missing): {RL_EXTRA_HINT}",
               file=sys.stderr)  # fmt: skip

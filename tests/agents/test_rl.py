@@ -356,3 +356,28 @@ def test_without_the_rl_extra_training_and_sb3_agents_say_what_to_install(
 
     with pytest.raises(ModelError, match=r"needs the rl extra .* torch is missing"):
         make_agent(f"sb3:{tiny_model}", make_env("random_two_lane"))
+
+
+def test_a_tqc_policy_trains_exports_and_drives_like_its_torch_policy(tmp_path: Path) -> None:
+    """sb3-contrib's TQC through the same trainer, manifest, ONNX export and agent API."""
+    pytest.importorskip("sb3_contrib")
+    from agents.onnx_policy import OnnxAgent
+    from agents.rl import SB3Agent
+    from gridmpc_env.registration import make_env
+
+    out = tmp_path / "tqc_tiny.zip"
+    argv = ["--algo", "tqc", "--scenario", "random_two_lane", "--timesteps", "32", "--eval-freq", "32",
+            "--eval-episodes", "1", "--out", str(out), "--set", "n_envs=1", "--set", "learning_starts=8",
+            "--set", "buffer_size=256", "--set", "batch_size=8",
+            "--set", "policy_kwargs.net_arch=[16, 16]"]  # fmt: skip
+    assert train.main(argv) == 0
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    assert manifest["algo"] == "tqc" and manifest["onnx"]["squashed"] and "sb3-contrib" in manifest["versions"]
+    env = make_env("random_two_lane")
+    onnx, torch_agent = OnnxAgent(out, env), SB3Agent(out, env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        a, _ = onnx.predict(obs)
+        b, _ = torch_agent.predict(obs)
+        np.testing.assert_allclose(a, b, atol=1e-5)
+        obs, *_ = env.step(b)
