@@ -47,8 +47,10 @@ JOURNAL = "episodes.journal.jsonl"
 """Finished episodes, one JSON line each, until the CSV holds them."""
 CSV_EVERY = 200
 """Episodes between two rewrites of ``episodes.csv`` during a run."""
-BINARY_METRICS = ("collision", "collision_at_fault", "offroad")
+BINARY_METRICS = ("collision", "collision_at_fault", "offroad", "flagged")
 """Per-episode 0/1 outcomes: their interval is Wilson's score interval, not the t interval."""
+DERIVED_METRICS = {"flagged": "monitor_violations"}
+"""Per-episode 0/1 outcomes of a count: ``flagged``, an episode with a monitor violation."""
 KEY = ("scenario", "agent", "episode")
 VARIANT = ("lanes", "curvature", "ego_model", "tvs", "tv_behaviour", "tv_bounds")
 """What an episode drove (for a family, ``family:<name>``, its seed's draw): lanes, road
@@ -239,8 +241,12 @@ def summarize(rows: Sequence[dict[str, Any]], order: Sequence[str] = ()) -> dict
         group = groups[name]
         ok = [r for r in group if r["status"] == "ok"]
         entry: dict[str, Any] = {"episodes": len(group), "errors": len(group) - len(ok)}
-        for metric in METRICS:
-            values = np.array([number(r, metric) for r in ok], dtype=float)
+        for metric in (*METRICS, *DERIVED_METRICS):
+            if metric in DERIVED_METRICS:
+                counts = np.array([number(r, DERIVED_METRICS[metric]) for r in ok], dtype=float)
+                values = np.where(np.isfinite(counts), (counts > 0).astype(float), np.nan)
+            else:
+                values = np.array([number(r, metric) for r in ok], dtype=float)
             values = values[np.isfinite(values)]
             if values.size == 0:
                 entry[metric] = {"mean": math.nan, "ci95": math.nan, "n": 0}

@@ -30,6 +30,7 @@ or ``median`` (the mean of per-episode medians, no interval)."""
 SUMMARY_COLUMNS: tuple[Column, ...] = (
     ("collisions", "collision", "episodes"),
     ("at fault", "collision_at_fault", "episodes"),
+    ("flagged", "flagged", "episodes"),
     ("off road", "offroad", "episodes"),
     ("mean speed [m/s]", "mean_speed", "estimate"),
     ("min gap [m]", "min_gap", "estimate"),
@@ -45,6 +46,7 @@ SUMMARY_COLUMNS: tuple[Column, ...] = (
 RESULTS_COLUMNS: tuple[Column, ...] = (
     ("collisions", "collision", "count"),
     ("at fault", "collision_at_fault", "count"),
+    ("flagged", "flagged", "count"),
     ("off road", "offroad", "count"),
     ("mean speed [m/s]", "mean_speed", "estimate"),
     ("min gap [m]", "min_gap", "estimate"),
@@ -120,9 +122,9 @@ def summary_markdown(summary: dict[str, dict[str, Any]]) -> str:
     """``summary.md``: per scenario (in the run's order) and agent, every column of
     :data:`SUMMARY_COLUMNS`."""
     legend = (
-        "Mean ± 95 % t half-width over the episodes. Collisions, at fault and off road count "
-        "episodes with the event: count/episodes (rate; 95 % Wilson interval). Failsafe and emergency "
-        "steps: share of the steps. `-`: not defined (no episode had the value)."
+        "Mean ± 95 % t half-width over the episodes. Collisions, at fault, flagged (a safety-monitor "
+        "violation) and off road count episodes with the event: count/episodes (rate; 95 % Wilson interval). "
+        "Failsafe and emergency steps: share of the steps. `-`: not defined (no episode had the value)."
     )
     return legend + "\n\n" + _table(summary, SUMMARY_COLUMNS) + "\n"
 

@@ -209,3 +209,17 @@ def test_executor_throughput_times_both_executors_on_the_same_episodes(tmp_path:
     assert throughput.main(argv) == 0  # 0: both executors wrote the same episodes
     text = (tmp_path / "throughput.md").read_text()
     assert "| 1 | local | 2 |" in text and "| 1 | ray | 2 |" in text and "Ray / local" in text
+
+
+def test_the_thesis_presets_are_flagged_by_their_lane_change_assumption_alone(tmp_path: Path) -> None:
+    """The documented finding, pinned: as the presets are (TVs keep their announced maneuvers)
+    the monitor flags SMPC + FMPC's overtake of thesis_linear_lk; with lane_changes: any it
+    does not, and the EV still overtakes."""
+    script = _script("thesis_lane_changes")
+    script.PRESETS = ("thesis_linear_lk",)
+    out = tmp_path / "t.md"
+    assert script.main(["--episodes", "1", "--out", str(out)]) == 0
+    rows = [line.split(" | ") for line in out.read_text().splitlines() if line.startswith("| `thesis_linear_lk`")]
+    announced, any_change = rows
+    assert announced[3] == "1" and int(announced[4]) > 0  # flagged, with violation steps
+    assert any_change[3] == "0" and any_change[4] == "0" and any_change[7].startswith("1 of 1")

@@ -41,6 +41,16 @@ def test_the_summary_keeps_the_suites_order() -> None:
     assert list(benchmark.summarize(rows)) == sorted(order)
 
 
+def test_flagged_counts_the_episodes_with_a_monitor_violation_where_the_monitor_ran() -> None:
+    violations = [0.0, 3.0, 1.0, math.nan]  # NaN: no monitor (highway-env's traffic)
+    rows = [{"scenario": "s", "agent": "a", "status": "ok", "monitor_violations": v} for v in violations]
+    flagged = benchmark.summarize(rows)["s/a"]["flagged"]
+    assert flagged["mean"] == 2 / 3 and flagged["n"] == 3
+    assert (flagged["low"], flagged["high"]) == benchmark.wilson_interval(2 / 3, 3)
+    table = report.results_table(benchmark.summarize(rows))
+    assert "| flagged |" in table.splitlines()[0] and "| 2/3 |" in table
+
+
 def test_report_redraws_a_runs_tables_from_its_summary(tmp_path: Path, capsys) -> None:
     argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "2", "--no-plots", "--out"]
     assert benchmark.main([*argv, str(tmp_path)]) == 0
