@@ -3,7 +3,8 @@ the realistic TV bounds, each with responsible and with non-reactive TVs; SMPC +
 alone and IDM / MOBIL on the same seeded episodes), reported per family, TV behaviour, bound
 set and agent.
 
-Writes the runner's files plus ``failsafe.md`` (the tables: episodes, errors, collisions at
+Writes the runner's files plus ``failsafe_summary.md`` (the per-family table the README
+quotes) and ``failsafe.md`` (the tables: episodes, errors, collisions at
 fault and not, with the 95 % Wilson upper bound of the at-fault rate, episodes with monitor
 violations and their Wilson upper bound, emergency steps, mean speed, failsafe rate, RMS
 jerk, smallest body distance; every remaining SMPC + FMPC collision and violation with its
@@ -210,6 +211,7 @@ def write_report(out: Path, wall: dict[str, Any], suite: str = "failsafe") -> st
     data = report_data(rows, figures, wall, seed_text)
     text = markdown(data)
     write_text_atomic(out / "failsafe.md", text)
+    write_text_atomic(out / "failsafe_summary.md", summary(figures) + "\n")  # the README quotes it
     write_text_atomic(out / "failsafe.json", json.dumps(data, indent=2, allow_nan=True))
     plot(figures, out / "failsafe.png")
     return text

@@ -197,6 +197,7 @@ def test_the_failsafe_report_is_what_its_json_makes(tmp_path: Path) -> None:
     text = campaign.write_report(tmp_path, {"episodes": 2, "seconds": 6.0, "workers": 1})
     data = json.loads((tmp_path / "failsafe.json").read_text())
     assert campaign.markdown(data) == text == (tmp_path / "failsafe.md").read_text()
+    assert (tmp_path / "failsafe_summary.md").read_text() == campaign.summary(data["figures"]) + "\n"
     assert "| cut_in | responsible | thesis | IDM / MOBIL | 2 | 0 |" in text and "Seeds 4000-4001." in text
 
 
@@ -223,3 +224,12 @@ def test_the_thesis_presets_are_flagged_by_their_lane_change_assumption_alone(tm
     announced, any_change = rows
     assert announced[3] == "1" and int(announced[4]) > 0  # flagged, with violation steps
     assert any_change[3] == "0" and any_change[4] == "0" and any_change[7].startswith("1 of 1")
+
+
+@pytest.mark.parametrize("report", sorted((ROOT / "docs" / "results" / "runs").glob("*/failsafe.json")),
+                         ids=lambda p: p.parent.name)  # fmt: skip
+def test_a_committed_failsafe_report_is_what_its_json_makes(report: Path) -> None:
+    campaign = _script("failsafe_campaign")
+    data = json.loads(report.read_text())
+    assert (report.parent / "failsafe.md").read_text() == campaign.markdown(data)
+    assert (report.parent / "failsafe_summary.md").read_text() == campaign.summary(data["figures"]) + "\n"
