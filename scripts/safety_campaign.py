@@ -8,6 +8,9 @@ SMPC and FMPC feasibility, SMPC + FMPC steps before any certified failsafe, and 
 with safety-monitor violations. Writes the runner's files plus ``campaign.md`` / ``.json``
 / ``.png``.
 
+Also ``campaign_summary.md``: the table cut to each agent's row over the whole family (the
+safety page quotes it). ``--report`` redraws the files from a run's ``episodes.csv``.
+
 Usage: ``python scripts/safety_campaign.py [--episodes 1000] [--workers 2] --out results/safety``
 """
 
@@ -87,6 +90,12 @@ def report(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
     return legend + "\n\n" + "\n".join(lines) + "\n" + listing, table
 
 
+def summary_rows(text: str) -> str:
+    """The table of :func:`report` cut to each agent's row over the whole family."""
+    lines = [line for line in text.splitlines() if line.startswith("|")]
+    return "\n".join([*lines[:2], *(line for line in lines[2:] if "| **all** |" in line)]) + "\n"
+
+
 def plot(rows: Sequence[dict[str, Any]], path: Path, title: str) -> None:
     """Collision rate (95 % Wilson) per part of the family, and the distributions of the
     per-episode smallest bumper gap and TTC with the near-miss thresholds."""
@@ -150,16 +159,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default="results/safety")
     parser.add_argument("--resume", action="store_true", help="keep the finished episodes of an earlier run")
     parser.add_argument("--overwrite", action="store_true", help="replace the results already in --out")
+    parser.add_argument("--report", action="store_true", help="only redraw the report of the run in --out")
     args = parser.parse_args(argv)
     extra = [f"--{k}={v}" for k, v in (("episodes", args.episodes), ("workers", args.workers)) if v is not None]
     extra += [f"--{k}" for k in ("resume", "overwrite") if getattr(args, k)]
-    code = benchmark.main(["--suite", args.suite, "--out", args.out, "--no-plots", *extra])
-    if code != 0:
-        return code
+    if not args.report:
+        code = benchmark.main(["--suite", args.suite, "--out", args.out, "--no-plots", *extra])
+        if code != 0:
+            return code
     out = Path(args.out)
     rows = benchmark.read_rows(out / "episodes.csv")
     text, table = report(rows)
     write_text_atomic(out / "campaign.md", text)
+    write_text_atomic(out / "campaign_summary.md", summary_rows(text))  # the safety page quotes it
     write_text_atomic(out / "campaign.json", json.dumps(table, indent=2))
     episodes = max(t["all"]["episodes"] for t in table.values())
     plot(rows, out / "campaign.png", f"Safety campaign: suite '{args.suite}', {episodes} episodes per agent")

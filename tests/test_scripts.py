@@ -233,3 +233,16 @@ def test_a_committed_failsafe_report_is_what_its_json_makes(report: Path) -> Non
     data = json.loads(report.read_text())
     assert (report.parent / "failsafe.md").read_text() == campaign.markdown(data)
     assert (report.parent / "failsafe_summary.md").read_text() == campaign.summary(data["figures"]) + "\n"
+
+
+def test_safety_campaign_reports_per_part_of_the_family_and_redraws_from_its_run(tmp_path: Path) -> None:
+    campaign = _script("safety_campaign")
+    assert campaign.main(["--episodes", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
+    full, summary = (tmp_path / "campaign.md").read_text(), (tmp_path / "campaign_summary.md").read_text()
+    rows = summary.strip().splitlines()
+    assert len(rows) == 4 and all("| **all** |" in row for row in rows[2:])  # header, rule, one row per agent
+    assert {row.split(" | ")[0].strip("| ") for row in rows[2:]} == {"smpc", "smpc_fmpc"}
+    assert all(row in full for row in rows)
+    (tmp_path / "campaign.md").unlink()
+    assert campaign.main(["--report", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "campaign.md").read_text() == full
