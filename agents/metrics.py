@@ -43,9 +43,10 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
     - ``tvs_overtaken``: TVs that started ahead of the EV's centre and ended behind it.
     - ``tv_lane_changes``: TVs whose d moved by more than 1 m (they changed, or began to change, lane).
     - ``rms_lateral_rate``: RMS rate of the second input (a_d or steering) [unit / s].
-    - ``uncertified_steps``: SMPC + FMPC steps before any failsafe was certified in the
-      episode (no FMPC has succeeded yet); NaN for other agents. It cannot see a stored
-      failsafe that has gone stale: that is what the monitor is for.
+    - ``uncertified_steps``: SMPC + FMPC (and shielded) steps applied without a certified
+      failsafe behind them: before the first is certified, and every ``emergency`` step
+      (neither the FMPC, its re-plan nor the stored failsafe re-checked on this observation
+      is valid); NaN for other agents. The planner's own verdict: the monitor checks it.
     - ``monitor_violations``: steps at which the fallback the agent committed to (full
       braking in its lane for agents without one) could hit a TV it would be blamed for
       (``gridmpc_env.safety.monitor``); ``first_violation_time`` [s] of the first.
