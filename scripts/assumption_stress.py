@@ -29,10 +29,10 @@ import numpy as np
 
 from agents.atomic import write_text_atomic
 from agents.bench_plots import collision_rate_errorbar, save_figure
-from agents.benchmark import collision_rate, parallel_map, rows_to_csv
+from agents.benchmark import collision_rate, parallel_map, read_rows, rows_to_csv
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
-from agents.plot_style import agent_color
+from agents.plot_style import AGENT_LABELS, agent_color
 from gridmpc_env._validation import deep_merge
 from gridmpc_env.families import ScenarioFamily, load_family
 
@@ -45,6 +45,14 @@ KINDS = {
     ),
 }
 """Stress kind -> (plot title, env overrides at factor f)."""
+
+
+def _number(value: str) -> Any:
+    """A CSV cell as a float where it is one (the rows' metrics), else the text."""
+    try:
+        return float(value)
+    except ValueError:
+        return value
 
 
 def one(job: tuple[str, str, float, str, int]) -> dict[str, Any]:
@@ -73,9 +81,28 @@ def aggregate(rows: list[dict[str, Any]], factors: Sequence[float]) -> dict[str,
                     "offroad": int(sum(r["offroad"] > 0 for r in group)),
                     "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),
                     "mean_speed": float(np.mean([r["mean_speed"] for r in group])),
+                    "flagged": int(sum(r["monitor_violations"] > 0 for r in group)),
                 })  # fmt: skip
             table[kind][agent] = points
     return table
+
+
+def markdown(table: dict[str, dict[str, list[dict[str, float]]]]) -> str:
+    """The safety page's table: per stress kind and agent, collisions (and episodes the
+    monitor flags) and mean speed at every factor."""
+    factors = sorted({p["factor"] for kinds in table.values() for points in kinds.values() for p in points})
+    lines = ["| stress, agent | " + " | ".join(f"f = {f:g}" for f in factors) + " |",
+             "|---|" + "---|" * len(factors)]  # fmt: skip
+    for kind, agents in table.items():
+        for agent, points in agents.items():
+            at = {p["factor"]: p for p in points}
+            name = f"{KINDS[kind][0]}, {AGENT_LABELS.get(agent, agent)}"
+            lines.append(f"| {name}: collisions / flagged | " + " | ".join(
+                f"{at[f]['collisions']} / {at[f].get('flagged', '-')} of {at[f]['episodes']}" if f in at else "-"
+                for f in factors) + " |")  # fmt: skip
+            speeds = [f"{at[f]['mean_speed']:.2f}" if f in at else "-" for f in factors]
+            lines.append(f"| {name}: mean speed [m/s] | " + " | ".join(speeds) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def plot(table: dict[str, dict[str, list[dict[str, float]]]], path: Path, family: str) -> None:
@@ -112,6 +139,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--kinds", default=",".join(KINDS), help=f"comma-separated, from {', '.join(KINDS)}")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--report", action="store_true", help="only redraw the files from --out's stress.csv")
     args = parser.parse_args(argv)
     try:
         factors = [float(x) for x in args.factors.split(",")]
@@ -125,11 +153,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     load_family(args.family)  # a bad family fails here, before any episode
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(args.family, k, f, a, s) for k in kinds for f in factors for a in AGENTS for s in range(args.episodes)]
-    rows = parallel_map(one, jobs, args.workers)
-    table = aggregate(rows, factors)
-    write_text_atomic(out / "stress.csv", rows_to_csv(rows))
+    if args.report:
+        rows = [{k: _number(v) for k, v in r.items()} for r in read_rows(out / "stress.csv")]
+        factors = sorted({float(r["scenario"].split("@")[1]) for r in rows})
+        kinds = list(dict.fromkeys(r["scenario"].split("@")[0] for r in rows))
+    else:
+        jobs = [(args.family, k, f, a, s) for k in kinds for f in factors for a in AGENTS for s in range(args.episodes)]
+        rows = parallel_map(one, jobs, args.workers)
+        write_text_atomic(out / "stress.csv", rows_to_csv(rows))
+    table = {k: v for k, v in aggregate(rows, factors).items() if k in kinds}
     write_text_atomic(out / "stress.json", json.dumps(table, indent=2))
+    write_text_atomic(out / "stress.md", markdown(table))
     plot({k: table[k] for k in kinds}, out / "stress.png", args.family)
     for kind in kinds:
         for agent, points in table[kind].items():

@@ -246,3 +246,14 @@ def test_safety_campaign_reports_per_part_of_the_family_and_redraws_from_its_run
     (tmp_path / "campaign.md").unlink()
     assert campaign.main(["--report", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "campaign.md").read_text() == full
+
+
+def test_assumption_stress_writes_its_table_and_redraws_it_from_its_rows(tmp_path: Path) -> None:
+    stress = _script("assumption_stress")
+    argv = ["--episodes", "1", "--factors", "1,2", "--kinds", "tv", "--workers", "1", "--out", str(tmp_path)]
+    assert stress.main(argv) == 0
+    table = (tmp_path / "stress.md").read_text()
+    assert table.splitlines()[0] == "| stress, agent | f = 1 | f = 2 |"
+    assert "| TV noise and acceleration bounds, SMPC + FMPC: collisions / flagged | " in table
+    assert stress.main([*argv, "--report"]) == 0
+    assert (tmp_path / "stress.md").read_text() == table
