@@ -113,11 +113,14 @@ def plot(table: dict[str, dict[str, list[dict[str, float]]]], path: Path, family
 
     fig, axes = plt.subplots(1, len(table) + 1, figsize=(4.4 * (len(table) + 1), 3.6))
     episodes = 0
-    for ax, (kind, agents) in zip(axes, table.items(), strict=False):
+    styles = ("-", "--", ":")
+    for k, (ax, (kind, agents)) in enumerate(zip(axes, table.items(), strict=False)):
         for agent, points in agents.items():
             factor = np.array([p["factor"] for p in points])
-            collision_rate_errorbar(ax, factor, points, agent, agent_color(agent))
-            axes[-1].plot(factor, [p["mean_speed"] for p in points], marker="o", label=f"{agent}, {kind}")
+            label = AGENT_LABELS.get(agent, agent)
+            collision_rate_errorbar(ax, factor, points, label, agent_color(agent))
+            axes[-1].plot(factor, [p["mean_speed"] for p in points], marker="o", color=agent_color(agent),
+                          ls=styles[k % len(styles)], label=f"{label}, {KINDS[kind][0]}")  # fmt: skip
             episodes = max(episodes, *(p["episodes"] for p in points))
         ax.axvline(1.0, color="grey", lw=0.8, ls=":")
         ax.set(title=KINDS[kind][0], xlabel="factor over the modelled bound [-]",
