@@ -408,7 +408,8 @@ def _validate(args: argparse.Namespace) -> Path:
             raise UserError(f"--hyperparameters-from {args.hyperparameters_from}: not a manifest of a "
                             f"{args.algo} model (algo {recorded.get('algo')!r})")  # fmt: skip
         args.base_hyperparameters = recorded["hyperparameters"]
-    hyperparameters(args.algo, parse_overrides(args.overrides), args.base_hyperparameters)  # names a bad key
+    args.overrides = parse_overrides(args.overrides)
+    hyperparameters(args.algo, args.overrides, args.base_hyperparameters)  # names a bad key
     out = Path(args.out)
     if out.suffix != ".zip":
         raise UserError(f"--out must end in .zip, got '{out}'")
@@ -440,7 +441,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         manifest = train(
             args.algo, args.scenario, args.timesteps, args.seed, out, args.eval_freq, args.eval_episodes, args.threads,
             progress=True, command=command, observation=args.observation, ego_model=args.ego_model,
-            overrides=parse_overrides(args.overrides), resume=args.resume,
+            overrides=args.overrides, resume=args.resume,
             base_hyperparameters=args.base_hyperparameters,
         )  # fmt: skip
     except UserError as err:

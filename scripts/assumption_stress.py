@@ -30,6 +30,7 @@ import numpy as np
 from agents.atomic import write_text_atomic
 from agents.bench_plots import collision_rate_errorbar, save_figure
 from agents.benchmark import collision_rate, parallel_map, read_rows, rows_to_csv
+from agents.campaign_report import number
 from agents.episode import run_episode
 from agents.metrics import episode_metrics
 from agents.plot_style import AGENT_LABELS, agent_color
@@ -45,14 +46,6 @@ KINDS = {
     ),
 }
 """Stress kind -> (plot title, env overrides at factor f)."""
-
-
-def _number(value: str) -> Any:
-    """A CSV cell as a float where it is one (the rows' metrics), else the text."""
-    try:
-        return float(value)
-    except ValueError:
-        return value
 
 
 def one(job: tuple[str, str, float, str, int]) -> dict[str, Any]:
@@ -76,12 +69,12 @@ def aggregate(rows: list[dict[str, Any]], factors: Sequence[float]) -> dict[str,
                     continue
                 points.append({
                     "factor": factor, **collision_rate(group),
-                    "collisions": int(sum(r["collision"] > 0 for r in group)),
+                    "collisions": int(sum(number(r, "collision") > 0 for r in group)),
                     "from_behind": int(sum(r["collision_kind"] == "from_behind" for r in group)),
-                    "offroad": int(sum(r["offroad"] > 0 for r in group)),
-                    "failsafe_rate": float(np.nanmean([r["failsafe_rate"] for r in group])),
-                    "mean_speed": float(np.mean([r["mean_speed"] for r in group])),
-                    "flagged": int(sum(r["monitor_violations"] > 0 for r in group)),
+                    "offroad": int(sum(number(r, "offroad") > 0 for r in group)),
+                    "failsafe_rate": float(np.nanmean([number(r, "failsafe_rate") for r in group])),
+                    "mean_speed": float(np.mean([number(r, "mean_speed") for r in group])),
+                    "flagged": int(sum(number(r, "monitor_violations") > 0 for r in group)),
                 })  # fmt: skip
             table[kind][agent] = points
     return table
@@ -157,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.report:
-        rows = [{k: _number(v) for k, v in r.items()} for r in read_rows(out / "stress.csv")]
+        rows = read_rows(out / "stress.csv")
         factors = sorted({float(r["scenario"].split("@")[1]) for r in rows})
         kinds = list(dict.fromkeys(r["scenario"].split("@")[0] for r in rows))
     else:

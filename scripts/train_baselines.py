@@ -130,7 +130,8 @@ def report(runs: list[Run]) -> str:
               "against the three before (a plateau: their difference within the seeds' spread).", "",
               "| algorithm | EV | seeds | best return | best collisions [%] | last 3 return | 3 before |",
               "|---|---|---|---|---|---|---|"]  # fmt: skip
-    for (algo, ego), group in _groups(done).items():
+    for (algo, ego), pairs in _groups(done).items():
+        group = [m for _, m in pairs]
         bests = [m["best"]["mean_return"] for m in group]
         crashes = [m["best"]["collision_rate"] for m in group]
         last3 = [float(np.mean([h["mean_return"] for h in m["eval"]["history"][-3:]])) for m in group]
@@ -145,10 +146,11 @@ def report(runs: list[Run]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _groups(done: dict[Run, dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+def _groups(done: dict[Run, dict[str, Any]]) -> dict[tuple[str, str], list[tuple[Run, dict[str, Any]]]]:
+    """The finished runs and their manifests per (algorithm, EV model)."""
+    groups: dict[tuple[str, str], list[tuple[Run, dict[str, Any]]]] = {}
     for run, m in done.items():
-        groups.setdefault((run.algo, run.ego_model), []).append(m)
+        groups.setdefault((run.algo, run.ego_model), []).append((run, m))
     return groups
 
 
@@ -166,9 +168,10 @@ def plot(runs: list[Run], path: Path) -> None:
         return  # nothing finished yet
     fig, axes = plt.subplots(2, len(egos), figsize=(5.2 * len(egos), 6.4), squeeze=False)
     for col, ego in enumerate(egos):
-        for (algo, g_ego), group in groups.items():
+        for (algo, g_ego), pairs in groups.items():
             if g_ego != ego:
                 continue
+            group = [m for _, m in pairs]
             steps = min((np.array([h["timesteps"] for h in m["eval"]["history"]]) for m in group), key=len)
             for row, key in enumerate(("mean_return", "collision_rate")):
                 values = np.array([[h[key] for h in m["eval"]["history"][: len(steps)]] for m in group])
@@ -189,10 +192,7 @@ def plot(runs: list[Run], path: Path) -> None:
 def select(runs: list[Run], models: Path) -> list[str]:
     """Copy, per algorithm and EV model, the seed with the best validation return to ``models``."""
     chosen = []
-    by_group: dict[tuple[str, str], list[tuple[Run, dict[str, Any]]]] = {}
-    for run, m in _manifests(runs).items():
-        by_group.setdefault((run.algo, run.ego_model), []).append((run, m))
-    for (algo, ego), group in by_group.items():
+    for (algo, ego), group in _groups(_manifests(runs)).items():
         run, _ = max(group, key=lambda rm: rm[1]["best"]["mean_return"])
         for suffix in MODEL_FILES:
             target = models / f"{algo}_{ego}{suffix}"
