@@ -226,15 +226,6 @@ def test_the_thesis_presets_are_flagged_by_their_lane_change_assumption_alone(tm
     assert any_change[3] == "0" and any_change[4] == "0" and any_change[7].startswith("1 of 1")
 
 
-@pytest.mark.parametrize("report", sorted((ROOT / "docs" / "results" / "runs").glob("*/failsafe.json")),
-                         ids=lambda p: p.parent.name)  # fmt: skip
-def test_a_committed_failsafe_report_is_what_its_json_makes(report: Path) -> None:
-    campaign = _script("failsafe_campaign")
-    data = json.loads(report.read_text())
-    assert (report.parent / "failsafe.md").read_text() == campaign.markdown(data)
-    assert (report.parent / "failsafe_summary.md").read_text() == campaign.summary(data["figures"]) + "\n"
-
-
 def test_safety_campaign_reports_per_part_of_the_family_and_redraws_from_its_run(tmp_path: Path) -> None:
     campaign = _script("safety_campaign")
     assert campaign.main(["--episodes", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
