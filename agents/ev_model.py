@@ -35,6 +35,7 @@ class PointMassModel:
         self.x_min = np.array([-np.inf, ego.speed_bounds[0], half, ego.lateral_speed_bounds[0]])
         self.x_max = np.array([np.inf, ego.speed_bounds[1], env.geometry.width - half, ego.lateral_speed_bounds[1]])
         self.length, self.width = ego.length, ego.width
+        self._linearizations: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @staticmethod
     def state_from_obs(ego_obs: np.ndarray) -> np.ndarray:
@@ -53,9 +54,14 @@ class PointMassModel:
     def linearize(
         self, x: np.ndarray, u: np.ndarray, s_offset: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Affine dynamics x+ = A_k x + B_k u + c_k along (x_k, u_k), k < N: exact here."""
+        """Affine dynamics x+ = A_k x + B_k u + c_k along (x_k, u_k), k < N: exact here, the
+        same for every guess (read-only arrays, built once per horizon length)."""
         n = len(u)
-        return np.broadcast_to(self.a, (n, 4, 4)), np.broadcast_to(self.b, (n, 4, 2)), np.zeros((n, 4))
+        if n not in self._linearizations:
+            c = np.zeros((n, 4))
+            c.flags.writeable = False
+            self._linearizations[n] = np.broadcast_to(self.a, (n, 4, 4)), np.broadcast_to(self.b, (n, 4, 2)), c
+        return self._linearizations[n]
 
     def speed(self, x: np.ndarray) -> np.ndarray:
         """Longitudinal speed v_s of states (..., 4)."""

@@ -139,7 +139,8 @@ class GridMPC:
             return self._fail("injected solver fault", start, 0)
         half_s, half_d = model.footprint_half(x_bar[1:], self.heading_pad)
         region_b = regions.b - np.abs(regions.a[..., 0]) * half_s[:, None] - np.abs(regions.a[..., 1]) * half_d[:, None]
-        x_ref = np.tile([0.0, v_ref, d_ref, 0.0], (n, 1))
+        x_ref = np.empty((n, 4))
+        x_ref[:] = (0.0, v_ref, d_ref, 0.0)
         bounds_x, bounds_u = self._bounds(terminal)
         rows = rear_bound if terminal is None else terminal.rows
         terminal_rows = None if rows is None else np.asarray(rows, dtype=float).reshape(-1, 2) - [0.0, s0]
@@ -165,7 +166,7 @@ class GridMPC:
             iterations += result.iterations
             if not result.solved:
                 return self._fail(f"solver: {result.status}", start, iterations)
-            u = np.clip(result.u, model.u_min, model.u_max)
+            u = np.minimum(np.maximum(result.u, model.u_min), model.u_max)  # np.clip's values, without its overhead
             step = np.abs(u - u_bar).max()
             u_bar, x_bar = u, model.rollout(x0, u, s0)
             if step < 1e-4:

@@ -87,6 +87,14 @@ class MPCQP:
         self._order = order
         self._q = np.zeros(self.n_z)
         self._start = np.zeros(self.n_z)
+        self._infinity = float(self.solver.constant("OSQP_INFTY"))
+        self._native = getattr(self.solver, "_solver", None)
+        """The OSQP extension object behind the Python wrapper: updated and solved directly,
+        the wrapper's per-call bookkeeping (a namespace of every info field, the derivative
+        cache) costs as much as a small solve's iterations. The same calls with the same
+        numbers (``tests/agents/test_models_and_qp.py`` compares both paths)."""
+        self._dynamics_set: tuple[np.ndarray, np.ndarray] | None = None
+        """The read-only A_k, B_k whose values ``values`` holds (a linear model's)."""
 
     # --- layout --------------------------------------------------------------------
     def xi(self, k: int) -> int:
@@ -186,8 +194,13 @@ class MPCQP:
         a_k, b_k, c_k = dynamics
         n = self.n
         v = self.values
-        v[self.slot_a] = -np.asarray(a_k[1:]).ravel()
-        v[self.slot_b] = -np.asarray(b_k).ravel()
+        held = self._dynamics_set
+        if held is None or held[0] is not a_k or held[1] is not b_k or plain_form:
+            v[self.slot_a] = -np.asarray(a_k[1:]).ravel()
+            v[self.slot_b] = -np.asarray(b_k).ravel()
+            # A linear model passes the same read-only matrices every solve: their values stay.
+            read_only = not (np.asarray(a_k).flags.writeable or np.asarray(b_k).flags.writeable)
+            self._dynamics_set = (a_k, b_k) if read_only else None
         v[self.slot_rs] = region_a[..., 0].ravel()
         v[self.slot_rd] = region_a[..., 1].ravel()
         rhs = c_k.copy()
@@ -207,21 +220,39 @@ class MPCQP:
         v[self.slot_tv[:used]], v[self.slot_tv[used:]] = rows[:, 0], 0.0
         up[self.row_terminal : self.row_terminal + used] = rows[:, 1]
         up[self.row_terminal + used : self.row_terminal + TERMINAL_ROWS] = np.inf
-        if np.any(lo > up) or np.any(up == -np.inf) or np.any(lo == np.inf):  # an empty set: infeasible, no solve
+        if (lo > up).any() or (up == -np.inf).any() or (lo == np.inf).any():  # an empty set: infeasible, no solve
             nan = np.full(self.n_z, np.nan)
             return QPResult(nan[: self.n_x].reshape(n, NX), nan[self.n_x :].reshape(n, NU), "empty bounds", False, 0)
         q = self._q  # zero on the inputs
         q[: self.n_x] = -self.p_diag[: self.n_x] * x_ref.ravel()
-        self.solver.update(q=q, l=lo, u=up, Ax=v[self._order])
+        start = None
         if guess is not None:
             start = self._start
             start[: self.n_x], start[self.n_x :] = guess[0].ravel(), guess[1].ravel()
-            self.solver.warm_start(x=start)
-        res = self.solver.solve(raise_error=False)  # a failed solve is a status, never an exception
-        status = int(res.info.status_val)
-        solved = status in _SOLVED and res.x is not None and np.all(np.isfinite(res.x))
-        z = res.x if solved else np.full(self.n_z, np.nan)
-        return QPResult(
-            z[: self.n_x].reshape(n, NX), z[self.n_x :].reshape(n, NU), str(res.info.status), bool(solved),
-            int(res.info.iter),
-        )  # fmt: skip
+        x, status, status_name, iterations = self._solve(q, lo, up, v[self._order], start)
+        solved = status in _SOLVED and x is not None and bool(np.isfinite(x).all())
+        z = x if solved else np.full(self.n_z, np.nan)
+        return QPResult(z[: self.n_x].reshape(n, NX), z[self.n_x :].reshape(n, NU), status_name, solved, iterations)
+
+    def _solve(self, q, lo, up, a_values, start) -> tuple[np.ndarray | None, int, str, int]:
+        """OSQP on the updated numbers: (solution, status code, status, iterations). A failed
+        solve is a status, never an exception."""
+        native = self._native
+        if native is None or plain_form:
+            self.solver.update(q=q, l=lo, u=up, Ax=a_values)
+            if start is not None:
+                self.solver.warm_start(x=start)
+            res = self.solver.solve(raise_error=False)
+            return res.x, int(res.info.status_val), str(res.info.status), int(res.info.iter)
+        # what OSQP.update, warm_start and solve do, without their bookkeeping
+        native.update_data_vec(q=q, l=np.maximum(lo, -self._infinity), u=np.minimum(up, self._infinity))
+        native.update_data_mat(P_x=None, P_i=None, A_x=a_values, A_i=None)
+        if start is not None:
+            native.warm_start(start, None)
+        native.solve()
+        info = native.info
+        return native.solution.x, int(info.status_val), str(info.status), int(info.iter)
+
+
+plain_form = False
+"""Write every value and solve through OSQP's public wrapper instead (the tests' reference)."""

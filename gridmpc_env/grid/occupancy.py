@@ -10,22 +10,19 @@ model the centre's covariance is diagonal, so that Gaussian mass is the product 
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtr
 
 from gridmpc_env.grid.geometry import GridStrips, GridWindow
+from gridmpc_env.grid.occupancy_kernel import interval_mass_ufunc, strip_factors
 from gridmpc_env.grid.prediction import TVPrediction
 
 
 def interval_mass(lower: np.ndarray, upper: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     """P(lower < X < upper) for X ~ N(mean, std^2), broadcast; std = 0 is a point mass.
 
-    Shapes: ``lower``/``upper`` (..., n); ``mean``/``std`` (..., 1).
+    Shapes: ``lower``/``upper`` (..., n); ``mean``/``std`` (..., 1). Compiled
+    (:mod:`gridmpc_env.grid.occupancy_kernel`): the cells far from the mean cost no CDF.
     """
-    std = np.asarray(std, dtype=float)
-    safe = np.where(std > 0, std, 1.0)
-    gaussian = ndtr((upper - mean) / safe) - ndtr((lower - mean) / safe)
-    point = ((lower < mean) & (mean < upper)).astype(float)
-    return np.where(std > 0, gaussian, point)
+    return interval_mass_ufunc(lower, upper, mean, std)
 
 
 def footprint_occupancy(
@@ -163,7 +160,11 @@ def probabilistic_grid(
     n_steps = prediction.mean.shape[2]
     if prediction.mean.shape[0] == 0:
         return np.zeros((n_steps, grid.n_s, grid.n_d))
-    f_s, f_d = _factors(grid, prediction, lengths, widths, mode)
+    if mode == "exact" and isinstance(grid, GridStrips):  # the planner's case, compiled
+        f_s, f_d = strip_factors(grid.s_edges(), grid.d_edges(), prediction.mean, prediction.std_s, prediction.std_d,
+                                 np.asarray(lengths, dtype=float), np.asarray(widths, dtype=float))  # fmt: skip
+    else:
+        f_s, f_d = _factors(grid, prediction, lengths, widths, mode)
     weighted = f_s * prediction.weights[:, :, None, None]
     n_tm, (n_h, n_s), n_d = weighted.shape[0] * weighted.shape[1], weighted.shape[2:], f_d.shape[-1]
     # einsum("tmhi,tmhj->hij") as the batched matmul its optimizer picks, without the path search

@@ -187,3 +187,30 @@ def test_compiled_verification_equals_numpy_on_random_trajectories() -> None:
         assert _violation_kernel(states, u, a, b, lo_x, hi_x, lo_u, hi_u, half_s, half_d, rows, 1e-6) == want
         codes.add(want[0])
     assert codes == {0, 1, 2, 3, 4}
+
+
+@pytest.mark.parametrize("scenario", ["thesis_linear_lk", "thesis_bicycle_lc"])
+def test_direct_osqp_calls_equal_the_public_wrapper(scenario: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # MPCQP updates and solves OSQP's extension object directly (and keeps a linear model's
+    # dynamics values in place): the same solutions, bit for bit, as the public calls.
+    import agents.qp
+    from agents import make_agent
+
+    def drive(public: bool) -> list[tuple]:
+        monkeypatch.setattr(agents.qp, "plain_form", public)
+        env = gym.make("gridmpc-highway-v0", scenario=scenario)
+        agent = make_agent("smpc_fmpc", env)
+        obs, _ = env.reset(seed=3)
+        agent.reset(seed=3)
+        trace = []
+        for _ in range(25):
+            action, _ = agent.predict(obs)
+            step = agent.last_step_info
+            trace.append((action.tobytes(), step["smpc_trajectory"].tobytes(), step["smpc_reason"], step["fmpc_reason"]))
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        env.close()
+        return trace
+
+    assert drive(public=False) == drive(public=True)
