@@ -1,12 +1,16 @@
-"""The exact-mode occupancy factors of :mod:`gridmpc_env.grid.occupancy` compiled (numba).
+"""The planner's occupancy grids compiled (numba): the exact-mode POG factors of
+:mod:`gridmpc_env.grid.occupancy` and the worst-case grid of
+:mod:`gridmpc_env.grid.worst_case` on grid strips, cell by cell instead of batched numpy
+calls on small arrays.
 
-A cell's factor along one axis is a Gaussian interval mass, ndtr(z_upper) - ndtr(z_lower)
+POG: a cell's factor along one axis is a Gaussian interval mass, ndtr(z_upper) - ndtr(z_lower)
 (thesis 3.2.1 with the footprint dilation). The numpy form evaluates scipy's ndtr twice
 for every cell of every TV, maneuver and step, although the TV's spread is a few
 centimetres to decimetres and nearly every cell lies so far out that both ends round to
 the same value: there the difference is exactly 0 and no ndtr is evaluated. ndtr itself
 is cephes' formula on libm's erf / erfc (within 2.2e-16 of scipy's; the planner's BOG
-thresholds the sums at p_th, the observation stores float32).
+thresholds the sums at p_th, the observation stores float32). Worst case: the numpy
+form's comparisons exactly, on the same float expressions.
 """
 
 from __future__ import annotations
@@ -78,3 +82,33 @@ def strip_factors(s_edges, d_edges, mean, std_s, std_d, lengths, widths):
                 for j in range(n_d):
                     f_d[t, m, h, j] = _mass(d_edges[j] - half_w, d_edges[j + 1] + half_w, mean_d, std_d[h])
     return f_s, f_d
+
+
+
+@njit(cache=True)
+def worst_case_strips(col0, n_s, cell_s, d_edges, s_lo, s_hi, d_lo, d_hi):
+    """The worst-case grid of eq. 3.17-3.18 on grid strips: cell (h, i, j) is occupied if it
+    touches any TV's box at step h, extended by half its size (Fig. 3.5).
+
+    Args:
+        col0: each step's first global column (H,); n_s: columns per strip; cell_s: the
+            column width [m]; d_edges: row borders (n_d + 1,).
+        s_lo, s_hi, d_lo, d_hi: the extended boxes' bounds per TV and step (n_tv, H); NaN
+            covers no cell.
+
+    Returns:
+        Bool (H, n_s, n_d): the numpy form's comparisons (touching counts), cell by cell.
+    """
+    n_tv, n_h = s_lo.shape
+    n_d = d_edges.shape[0] - 1
+    occupied = np.zeros((n_h, n_s, n_d), dtype=np.bool_)
+    for t in range(n_tv):
+        for h in range(n_h):
+            for i in range(n_s):
+                # the column's borders as GridStrips.s_edges computes them
+                if not ((col0[h] + i) * cell_s <= s_hi[t, h] and (col0[h] + i + 1) * cell_s >= s_lo[t, h]):
+                    continue
+                for j in range(n_d):
+                    if d_edges[j] <= d_hi[t, h] and d_edges[j + 1] >= d_lo[t, h]:
+                        occupied[h, i, j] = True
+    return occupied

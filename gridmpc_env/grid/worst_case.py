@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gridmpc_env.grid.geometry import GridStrips, GridWindow
+from gridmpc_env.grid.occupancy_kernel import worst_case_strips
 
 if TYPE_CHECKING:  # tv_model imports config, which imports this package
     from gridmpc_env.tv_model import TVDynamics
@@ -94,6 +95,9 @@ def worst_case_grid(
     half_w = np.asarray(widths, dtype=float)[:, None] / 2
     s_lo, s_hi = boxes[..., 0, 0] - half_l, boxes[..., 0, 1] + half_l
     d_lo, d_hi = boxes[..., 1, 0] - half_w, boxes[..., 1, 1] + half_w
+    if isinstance(grid, GridStrips):  # the planner's case, compiled: the same comparisons
+        return worst_case_strips(np.asarray(grid.col0, dtype=np.int64), grid.n_s, float(grid.cell_s), grid.d_edges(),
+                                 s_lo, s_hi, d_lo, d_hi)  # fmt: skip
     s_edges, d_edges = grid.s_edges(), grid.d_edges()
     # Touching counts as occupied: the failsafe must over-approximate.
     hit_s = (s_edges[..., :-1] <= s_hi[..., None]) & (s_edges[..., 1:] >= s_lo[..., None])  # (n, H+1, n_s)

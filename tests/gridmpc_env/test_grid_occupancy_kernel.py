@@ -77,3 +77,40 @@ def test_strip_factors_and_pog_match_the_numpy_form() -> None:
     weighted = ref_s * weights[:, :, None, None]
     want = np.clip(np.einsum("tmhi,tmhj->hij", weighted, ref_d), 0.0, 1.0)
     np.testing.assert_allclose(pog, want, rtol=0, atol=1e-14)
+
+
+def _worst_case_numpy(strips: GridStrips, boxes, lengths, widths) -> np.ndarray:
+    """The batched numpy form of eq. 3.17-3.18 the strips kernel replaced."""
+    half_l, half_w = lengths[:, None] / 2, widths[:, None] / 2
+    s_lo, s_hi = boxes[..., 0, 0] - half_l, boxes[..., 0, 1] + half_l
+    d_lo, d_hi = boxes[..., 1, 0] - half_w, boxes[..., 1, 1] + half_w
+    s_edges, d_edges = strips.s_edges(), strips.d_edges()
+    hit_s = (s_edges[..., :-1] <= s_hi[..., None]) & (s_edges[..., 1:] >= s_lo[..., None])
+    hit_d = (d_edges[:-1] <= d_hi[..., None]) & (d_edges[1:] >= d_lo[..., None])
+    return (hit_s[:, :, :, None] & hit_d[:, :, None, :]).any(axis=0)
+
+
+def test_worst_case_strips_equal_the_numpy_form() -> None:
+    from gridmpc_env.grid.worst_case import worst_case_grid
+
+    rng = np.random.default_rng(11)
+    settings = GridSettings()
+    occupied = 0
+    for trial in range(40):
+        n_h, n_tv = 13, int(rng.integers(0, 5))
+        strips = GridStrips(col0=np.cumsum(rng.integers(0, 12, n_h)) + 100, n_s=int(rng.integers(20, 40)), j0=0,
+                            n_d=28, cell_s=settings.cell_s, cell_d=settings.cell_d)  # fmt: skip
+        lo_s = strips.col0 * settings.cell_s + rng.uniform(-6.0, 20.0, (n_tv, n_h))
+        lo_d = rng.uniform(-1.0, 7.0, (n_tv, n_h))
+        boxes = np.stack([np.stack([lo_s, lo_s + rng.uniform(0.0, 4.0, lo_s.shape)], -1),
+                          np.stack([lo_d, lo_d + rng.uniform(0.0, 1.5, lo_d.shape)], -1)], axis=-2)  # fmt: skip
+        if trial % 3 == 0:  # edges exactly on cell borders: touching counts
+            boxes = np.round(boxes / settings.cell_d) * settings.cell_d
+        if n_tv and trial % 4 == 1:
+            boxes[0, ::2] = np.nan  # a box left out at some steps covers nothing
+        lengths, widths = rng.uniform(4.0, 5.5, n_tv), rng.uniform(1.7, 2.1, n_tv)
+        got = worst_case_grid(strips, boxes, lengths, widths)
+        assert got.dtype == bool and got.shape == (n_h, strips.n_s, strips.n_d)
+        assert np.array_equal(got, _worst_case_numpy(strips, boxes, lengths, widths)), trial
+        occupied += int(got.sum())
+    assert occupied > 1000  # the boxes lie in the strips
