@@ -231,7 +231,7 @@ class MPCQP:
             start[: self.n_x], start[self.n_x :] = guess[0].ravel(), guess[1].ravel()
         x, status, status_name, iterations = self._solve(q, lo, up, v[self._order], start)
         solved = status in _SOLVED and x is not None and bool(np.isfinite(x).all())
-        z = x if solved else np.full(self.n_z, np.nan)
+        z = x if solved and x is not None else np.full(self.n_z, np.nan)
         return QPResult(z[: self.n_x].reshape(n, NX), z[self.n_x :].reshape(n, NU), status_name, solved, iterations)
 
     def _solve(self, q, lo, up, a_values, start) -> tuple[np.ndarray | None, int, str, int]:

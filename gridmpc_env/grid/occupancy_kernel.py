@@ -84,7 +84,6 @@ def strip_factors(s_edges, d_edges, mean, std_s, std_d, lengths, widths):
     return f_s, f_d
 
 
-
 @njit(cache=True)
 def worst_case_strips(col0, n_s, cell_s, d_edges, s_lo, s_hi, d_lo, d_hi):
     """The worst-case grid of eq. 3.17-3.18 on grid strips: cell (h, i, j) is occupied if it

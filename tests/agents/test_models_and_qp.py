@@ -206,7 +206,8 @@ def test_direct_osqp_calls_equal_the_public_wrapper(scenario: str, monkeypatch: 
         for _ in range(25):
             action, _ = agent.predict(obs)
             step = agent.last_step_info
-            trace.append((action.tobytes(), step["smpc_trajectory"].tobytes(), step["smpc_reason"], step["fmpc_reason"]))
+            trajectory = step["smpc_trajectory"].tobytes()
+            trace.append((action.tobytes(), trajectory, step["smpc_reason"], step["fmpc_reason"]))
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 break
