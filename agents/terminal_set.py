@@ -346,6 +346,21 @@ class TerminalSets:
         the road strip the EV's body covers now): it does not cut in then, it is there, as
         when the EV moves over from the lane beside it (the monitor's rule).
         """
+        rows = obstacles.rows
+        if rows.dtype != np.float32 or type(s_now) is not float:  # the kernel states the float32 rounding
+            return self.relevant_ahead_numpy(s_now, centre, obstacles, ev_band)
+        f32 = np.float32
+        band = (f32(0.0), f32(0.0), False) if ev_band is None else (f32(ev_band[0]), f32(ev_band[1]), True)
+        return _relevant_ahead(
+            rows, obstacles.reach, obstacles.overtakers, f32(centre), float(centre), f32(self.geometry.lane_width / 2),
+            f32(self.noise_d), f32(s_now), self.ego_width / 2 + self.settings.cut_in_margin, *band,
+            f32(self.noise_s), f32(self.settings.beside_margin), f32(s_now + self.ego_length / 2),
+        )  # fmt: skip
+
+    def relevant_ahead_numpy(
+        self, s_now: float, centre: float, obstacles: Obstacles, ev_band: tuple[float, float] | None = None
+    ) -> np.ndarray:
+        """:meth:`relevant_ahead` in numpy: the compiled kernel's reference (the same masks, tested)."""
         rows, reach = obstacles.rows, obstacles.reach
         present = rows[:, TV_COLUMN["presence"]] > 0
         half_tv = rows[:, TV_COLUMN["width"]] / 2
@@ -405,6 +420,38 @@ def s_end(grids: PlannerGrids, tvs: np.ndarray, offset: int) -> np.ndarray:
         n_f = grids.worst.shape[0]
         out[present] = grids.boxes[:, offset + n_f, 0, :]
     return out
+
+
+@njit(cache=True)
+def _relevant_ahead(rows, reach, overtakers, centre32, centre, lane_half, noise_d, s_now, body, band_lo, band_hi,
+                    has_band, noise_s, beside, front):  # fmt: skip
+    """TerminalSets.relevant_ahead_numpy as one loop, in its float32 arithmetic: the rows are
+    float32, and numpy rounds a Python float meeting them to float32 first (NEP 50), so the
+    float32 scalars here are those roundings; ``reach`` is float64 and so is what meets it."""
+    n = rows.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    two = np.float32(2.0)
+    for i in range(n):
+        present = rows[i, _PRESENCE] > 0
+        if not present:
+            continue
+        half_tv = rows[i, _WIDTH] / two
+        s, d = rows[i, _S], rows[i, _D]
+        if abs(d - centre32) < lane_half + half_tv + noise_d and s > s_now:
+            out[i] = True  # in the lane, ahead of the EV's centre
+            continue
+        may_cut_in = (reach[i, 0] - np.float64(half_tv) < centre + body) and (
+            reach[i, 1] + np.float64(half_tv) > centre - body
+        )
+        held = not overtakers[i]
+        if has_band:
+            held = held or (d + half_tv + noise_d > band_lo and d - half_tv - noise_d < band_hi)
+        ahead = rows[i, _S] - rows[i, _LENGTH] / two + noise_s + beside > front
+        out[i] = may_cut_in and ahead and held
+    return out
+
+
+_PRESENCE, _S, _D, _WIDTH, _LENGTH = (TV_COLUMN[k] for k in ("presence", "s", "d", "width", "length"))
 
 
 @njit(cache=True)

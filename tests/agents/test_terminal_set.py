@@ -70,6 +70,48 @@ def test_the_compiled_stopping_rows_equal_their_numpy_statement(terminal_brake) 
         assert np.array_equal(compiled, sets.stopping_rows_numpy(tvs, rear, steps, v_cap))
 
 
+@pytest.mark.parametrize(
+    "env_id, scenario", [("gridmpc-highway-v0", "thesis_linear_lk"), ("gridmpc-stock-highway-v0", STOCK)]
+)
+def test_the_compiled_relevance_mask_equals_its_numpy_statement(env_id: str, scenario: str) -> None:
+    """The kernel behind ``relevant_ahead`` against ``relevant_ahead_numpy``, for random rows
+    (float32 as observed, values on and off the float32 grid so that the comparisons meet
+    ties and roundings), reaches with absent (NaN) rows, overtakers and EV bands."""
+    sets = make_agent("smpc_fmpc", gym.make(env_id, scenario=scenario)).terminal_sets
+    if env_id != "gridmpc-highway-v0":
+        sets.noise_s, sets.noise_d = 0.3, 0.1  # a measurement error's margins (float64 meeting float32)
+    rng = np.random.default_rng(5)
+    c = TV_COLUMN
+    hits = 0
+    for trial in range(3000):
+        n = int(rng.integers(1, 10))
+        rows = np.zeros((n, len(TV_FEATURES)), dtype=np.float32)
+        grid = trial % 2 == 0  # on a coarse grid: exact ties between the terms
+        draw = (lambda lo, hi, size: np.round(rng.uniform(lo, hi, size) * 8) / 8) if grid else rng.uniform
+        rows[:, c["presence"]] = rng.random(n) < 0.8
+        rows[:, c["s"]], rows[:, c["d"]] = draw(80.0, 160.0, n), draw(0.0, 8.0, n)
+        rows[:, c["length"]], rows[:, c["width"]] = draw(4.0, 5.5, n), draw(1.6, 2.2, n)
+        reach = np.sort(np.stack([draw(-1.0, 9.0, n), draw(-1.0, 9.0, n)], axis=1), axis=1)
+        reach[rows[:, c["presence"]] == 0] = np.nan
+        s_now, centre = float(draw(90.0, 150.0, 1)[0]), float(rng.choice([1.75, 5.25]) + (0 if grid else rng.normal()))
+        band = None if trial % 3 == 0 else (float(draw(0.0, 6.0, 1)[0]), float(draw(2.0, 8.0, 1)[0]))
+        if trial % 5 == 1:  # rows a float32 ulp or two from a threshold: where float64 would differ
+            half, length = rows[:, c["width"]].astype(float) / 2, rows[:, c["length"]].astype(float)
+            at = {
+                "s": [s_now, s_now + sets.ego_length / 2 + length / 2 - sets.noise_s - sets.settings.beside_margin],
+                "d": [centre + sets.geometry.lane_width / 2 + half + sets.noise_d,
+                      (band or (0.0, 0.0))[0] - half - sets.noise_d],
+            }  # fmt: skip
+            for key, values in at.items():
+                value = np.broadcast_to(values[int(rng.integers(2))], n).astype(np.float32)
+                rows[:, c[key]] = value + rng.integers(-2, 3, n) * np.spacing(value)
+        obstacles = Obstacles(rows, np.zeros((n, 2)), reach, n, rng.random(n) < 0.3)
+        compiled = sets.relevant_ahead(s_now, centre, obstacles, band)
+        assert np.array_equal(compiled, sets.relevant_ahead_numpy(s_now, centre, obstacles, band)), trial
+        hits += int(compiled.sum())
+    assert hits > 1000  # the masks are not all empty
+
+
 def _simulated_shrink(v_ev: float, v_tv: float, b_ev: float, b_tv: float, dt: float = 1e-4) -> float:
     """The gap lost while the EV brakes at b_ev to a stop and the TV brakes at b_tv to a stop
     (the terminal law against a TV braking at its bound): forward Euler, independent of the
