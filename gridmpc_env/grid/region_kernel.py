@@ -235,14 +235,18 @@ def regions_kernel(occupied: np.ndarray, s0: np.ndarray, ev_s: np.ndarray, ev_d:
         j_r1 = _index(ev_d[h] - ev_width / 2 + _EPS, d0, cell_d, n_d)
         j_r2 = _index(ev_d[h] + ev_width / 2 - _EPS, d0, cell_d, n_d)
         j_ev = _index(ev_d[h], d0, cell_d, n_d)
+        # Every line of steps 2-5 runs between the rear and the front column: with no occupied
+        # cell there, each is free, and tracing them (most of the kernel's time) is skipped.
+        band_free = not occ[min(ir, jf) : max(ir, jf) + 1].any()
         # Step 2: C_free, the front cells both rear corners see (lines rear -> front).
         for j in range(n_d):
-            c_free[j] = _line_free(occ, ir, j_r1, jf, j) and _line_free(occ, ir, j_r2, jf, j)
+            c_free[j] = band_free or (_line_free(occ, ir, j_r1, jf, j) and _line_free(occ, ir, j_r2, jf, j))
         has_front = c_free.any()
         # Step 3: the run of C_free holding (or nearest to) the EV's row.
         e1, e2 = _run_around(c_free, j_ev, False)
-        # Steps 4-5: m1 down and m2 up the rear column while they see e1 and e2.
-        m1, m2 = _slide(occ, ir, jf, e1, e2, j_r1, j_r2)
+        # Steps 4-5: m1 down and m2 up the rear column while they see e1 and e2 (to the
+        # road's edges when every line is free).
+        m1, m2 = (0, top) if band_free else _slide(occ, ir, jf, e1, e2, j_r1, j_r2)
         # Step 6: the trapezoid over the cells m1, e1, e2, m2.
         s_rear, s_front = s0[h] + ir * cell_s, s0[h] + (jf + 1) * cell_s
         v = _trapezoid(s_rear, s_front, m1, e1, e2, m2, half, d0, cell_d, top)

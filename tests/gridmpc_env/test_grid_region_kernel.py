@@ -69,3 +69,27 @@ def test_kernel_equals_numpy_on_strips_through_every_branch() -> None:
             occ[h, i : i + rng.integers(2, 12), j : j + rng.integers(2, 8)] = True
         kinds.update(_assert_same(occ, strips, ev_s, ev_d, reach).kind.tolist())
     assert {"thesis", "rectangle", "none"} <= set(kinds), kinds
+
+
+def test_kernel_equals_numpy_where_the_band_between_rear_and_front_is_free() -> None:
+    """The kernel skips the line tracing of a step whose columns from rear to front hold no
+    occupied cell: the same regions, with cells occupied beyond the front column (the strips
+    are as wide as their widest step) or none at all."""
+    rng = np.random.default_rng(13)
+    settings_ = GridSettings()
+    skipped = 0
+    for trial in range(150):
+        lanes = 2 + trial % 3
+        n_d = int(np.ceil(3.5 * lanes / settings_.cell_d - 1e-9))
+        ev_s = 40.0 + np.cumsum(rng.uniform(3.0, 7.0, 12))
+        ev_d = rng.uniform(1.2, 3.5 * lanes - 1.2, 12)
+        reach = rng.uniform(2.0, 9.0, 12)
+        strips = region_strips(ev_s, L, reach, 1.0, settings_.cell_s, settings_.cell_d, n_d)
+        occ = rng.random(strips.shape) < 0.05
+        front = np.floor((ev_s + L / 2 + reach) / settings_.cell_s + 1e-9).astype(int) - strips.col0
+        for h in range(12):
+            if rng.random() < 0.6:
+                occ[h, : front[h] + 1] = False  # the band free; what lies beyond stays
+                skipped += 1
+        _assert_same(occ, strips, ev_s, ev_d, reach)
+    assert skipped > 500
