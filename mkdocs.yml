@@ -34,7 +34,6 @@ nav:
       - Results: results.md
       - Speed: speed.md
       - Planner time: results/planner_time.md
-      - Planner time, second run: results/planner_time_run2.md
       - Hard traffic before the failsafe work: hard_traffic.md
       - Hard traffic before the failsafe work, causes: hard_traffic_causes.md
       - Safety campaign: safety_campaign.md
