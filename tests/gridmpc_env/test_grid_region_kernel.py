@@ -50,22 +50,26 @@ def test_kernel_equals_numpy_on_random_grids(seed, lanes, blobs, speckle, reach,
     _assert_same(occ, window, ev_s, ev_d, reach, rear_margin)
 
 
+def _planner_strips(rng, lanes: int, reach_range: tuple[float, float]):
+    """(strips, ev_s, ev_d, reach) of 12 steps as the planner builds them on a road of ``lanes``."""
+    settings_ = GridSettings()
+    n_d = int(np.ceil(3.5 * lanes / settings_.cell_d - 1e-9))
+    ev_s = 40.0 + np.cumsum(rng.uniform(3.0, 7.0, 12))
+    ev_d = rng.uniform(1.2, 3.5 * lanes - 1.2, 12)
+    reach = rng.uniform(*reach_range, 12)
+    return region_strips(ev_s, L, reach, 1.0, settings_.cell_s, settings_.cell_d, n_d), ev_s, ev_d, reach
+
+
 def test_kernel_equals_numpy_on_strips_through_every_branch() -> None:
     """Strips like the planner's (one per step, EV inside), dense enough for repairs and
     rectangles; every kind of region must turn up, so that each branch was compared."""
     rng = np.random.default_rng(7)
     kinds: Counter[str] = Counter()
-    settings_ = GridSettings()
     for trial in range(300):
-        lanes = 2 + trial % 3
-        n_d = int(np.ceil(3.5 * lanes / settings_.cell_d - 1e-9))
-        ev_s = 40.0 + np.cumsum(rng.uniform(3.0, 7.0, 12))
-        ev_d = rng.uniform(1.2, 3.5 * lanes - 1.2, 12)
-        reach = rng.uniform(4.0, 9.0, 12)
-        strips = region_strips(ev_s, L, reach, 1.0, settings_.cell_s, settings_.cell_d, n_d)
+        strips, ev_s, ev_d, reach = _planner_strips(rng, 2 + trial % 3, (4.0, 9.0))
         occ = rng.random(strips.shape) < rng.choice([0.01, 0.05, 0.15])
         for h in range(12):  # a TV-sized block somewhere in most steps
-            i, j = rng.integers(0, strips.n_s), rng.integers(0, n_d)
+            i, j = rng.integers(0, strips.n_s), rng.integers(0, strips.n_d)
             occ[h, i : i + rng.integers(2, 12), j : j + rng.integers(2, 8)] = True
         kinds.update(_assert_same(occ, strips, ev_s, ev_d, reach).kind.tolist())
     assert {"thesis", "rectangle", "none"} <= set(kinds), kinds
@@ -76,17 +80,11 @@ def test_kernel_equals_numpy_where_the_band_between_rear_and_front_is_free() -> 
     occupied cell: the same regions, with cells occupied beyond the front column (the strips
     are as wide as their widest step) or none at all."""
     rng = np.random.default_rng(13)
-    settings_ = GridSettings()
     skipped = 0
     for trial in range(150):
-        lanes = 2 + trial % 3
-        n_d = int(np.ceil(3.5 * lanes / settings_.cell_d - 1e-9))
-        ev_s = 40.0 + np.cumsum(rng.uniform(3.0, 7.0, 12))
-        ev_d = rng.uniform(1.2, 3.5 * lanes - 1.2, 12)
-        reach = rng.uniform(2.0, 9.0, 12)
-        strips = region_strips(ev_s, L, reach, 1.0, settings_.cell_s, settings_.cell_d, n_d)
+        strips, ev_s, ev_d, reach = _planner_strips(rng, 2 + trial % 3, (2.0, 9.0))
         occ = rng.random(strips.shape) < 0.05
-        front = np.floor((ev_s + L / 2 + reach) / settings_.cell_s + 1e-9).astype(int) - strips.col0
+        front = np.floor((ev_s + L / 2 + reach) / strips.cell_s + 1e-9).astype(int) - strips.col0
         for h in range(12):
             if rng.random() < 0.6:
                 occ[h, : front[h] + 1] = False  # the band free; what lies beyond stays
