@@ -24,10 +24,12 @@ This module never builds grids itself: the planner hands it a :class:`Scene`, wh
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from agents.ev_model import BicycleModel, PointMassModel
 from agents.mpc import GridMPC, MPCSolution, Terminal
@@ -35,6 +37,7 @@ from agents.settings import PlannerSettings
 from agents.terminal_set import Obstacles, TerminalSets
 from gridmpc_env.grid.pipeline import PlannerGrids
 from gridmpc_env.observation import TV_COLUMN
+from gridmpc_env.tv_model import linear_step
 
 STANDSTILL = 0.1
 """An EV this slow that brakes stands still within a step, and a standing EV is the safe
@@ -341,6 +344,13 @@ class Failsafe:
         """The terminal law from x_start for n steps; with ``centre``, braking as it does but
         heading for that lane's centre briskly (``lateral_seek``), as a failsafe from across a
         lane line must, into the lane within its horizon."""
+        if isinstance(self.model, PointMassModel) and not plain_loops:
+            geometry = self.sets.geometry
+            return _point_mass_braking(
+                self.model.a, self.model.b, self.model.u_min, self.model.u_max, np.asarray(x_start, dtype=float), n,
+                0.0 if centre is None else float(centre), centre is not None, float(self.sets.terminal_brake),
+                float(self.dt), float(geometry.lane_width), int(geometry.lanes),
+            )  # fmt: skip
         x = np.empty((n + 1, 4))
         u = np.empty((n, 2))
         x[0] = x_start
@@ -363,6 +373,11 @@ class Failsafe:
             accel = min(accel, 2.0 * (rear - 2.0 - s0 - v0 * horizon) / horizon**2)
         accel = float(np.clip(accel, self.model.u_min[0], 0.0))
         d_lane = self.target_d(x_start, terminal)
+        if isinstance(self.model, PointMassModel) and not plain_loops:
+            model = self.model
+            x0 = np.asarray(x_start, dtype=float)
+            return _point_mass_decelerating(model.a, model.b, model.u_min, model.u_max, x0, n, accel, float(d_lane),
+                                            float(self.dt))  # fmt: skip
         x = np.empty((n + 1, 4))
         u = np.empty((n, 2))
         x[0] = x_start
@@ -372,3 +387,51 @@ class Failsafe:
             u[k] = np.clip([a_k, lateral], self.model.u_min, self.model.u_max)
             x[k + 1] = self.model.step(x[k], u[k])
         return x, u
+
+
+plain_loops = False
+"""Run the point mass's braking rollouts as the Python loops (the compiled ones' reference)."""
+
+
+@njit(cache=True)
+def _clip(value: float, low: float, high: float) -> float:
+    """np.clip of one number."""
+    return low if value < low else (high if value > high else value)
+
+
+@njit(cache=True)
+def _point_mass_braking(a, b, u_min, u_max, x_start, n, centre, seek, terminal_brake, dt, lane_width, lanes):
+    """Failsafe.braking_into's loop for the point mass, compiled: the terminal law (braking at
+    ``terminal_brake`` to a standstill, PointMassModel.lateral_hold toward the centre of the
+    lane the EV is in, or lateral_seek toward ``centre``), clipped, then A x + B u with
+    numpy's sums (``linear_step``); the same floats as the loop (tested)."""
+    x = np.empty((n + 1, 4))
+    u = np.empty((n, 2))
+    x[0] = x_start
+    for k in range(n):
+        s_dot, d, d_dot = x[k, 1], x[k, 2], x[k, 3]
+        accel = -min(terminal_brake, s_dot / dt)
+        if seek:
+            lateral = -1.5 * (d - centre) - 2.4 * d_dot
+        else:
+            lane = min(max(math.floor(d / lane_width), 0), lanes - 1)
+            lateral = -0.2 * (d - (lane + 0.5) * lane_width) - 0.8 * d_dot
+        u[k, 0], u[k, 1] = _clip(accel, u_min[0], u_max[0]), _clip(lateral, u_min[1], u_max[1])
+        linear_step(a, b, x[k], u[k], x[k + 1])
+    return x, u
+
+
+@njit(cache=True)
+def _point_mass_decelerating(a, b, u_min, u_max, x_start, n, accel, d_lane, dt):
+    """Failsafe.braking_rollout's loop for the point mass, compiled: ``accel`` until the next
+    step would reverse, then the stop within it; PointMassModel.lateral_hold toward d_lane."""
+    x = np.empty((n + 1, 4))
+    u = np.empty((n, 2))
+    x[0] = x_start
+    for k in range(n):
+        speed = x[k, 1]
+        a_k = accel if speed + accel * dt >= 0 else -speed / dt
+        lateral = -0.2 * (x[k, 2] - d_lane) - 0.8 * x[k, 3]
+        u[k, 0], u[k, 1] = _clip(a_k, u_min[0], u_max[0]), _clip(lateral, u_min[1], u_max[1])
+        linear_step(a, b, x[k], u[k], x[k + 1])
+    return x, u

@@ -8,6 +8,7 @@ import pytest
 from scipy.optimize import minimize
 
 from agents.ev_model import BicycleModel, PointMassModel, make_model
+from agents.mpc import Terminal
 from agents.qp import MPCQP
 from agents.settings import SolverSettings
 from gridmpc_env.env import unwrap
@@ -215,3 +216,29 @@ def test_direct_osqp_calls_equal_the_public_wrapper(scenario: str, monkeypatch: 
         return trace
 
     assert drive(public=False) == drive(public=True)
+
+
+def test_compiled_braking_rollouts_equal_the_loops(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The point mass's terminal-law and braking rollouts (failsafe guesses) run compiled:
+    # the same floats as the Python loops, from across lane lines, beyond the road's edges,
+    # stopping within the horizon and with the lateral input at its bounds.
+    import agents.failsafe
+    from agents import make_agent
+
+    env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
+    failsafe = make_agent("smpc_fmpc", env).failsafe
+    terminal = Terminal(30.0, np.zeros((0, 2)), -np.inf, 0.0, 0.0, (-np.inf, np.inf))
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        x0 = rng.normal([300.0, 15.0, 3.5, 0.0], [100.0, 10.0, 3.0, 1.5])
+        x0[1] = abs(x0[1]) * (rng.random() < 0.9)
+        n, centre = int(rng.integers(1, 16)), float(rng.choice([1.75, 5.25, rng.uniform(-1, 9)]))
+        terminal = terminal._replace(max_speed=float(rng.uniform(0, 30)), d_band=(centre - 0.3, centre + 0.3))
+        results = []
+        for plain in (False, True):
+            monkeypatch.setattr(agents.failsafe, "plain_loops", plain)
+            results.append([failsafe.braking_into(x0, n, None), failsafe.braking_into(x0, n, centre),
+                            failsafe.braking_rollout(x0, n, terminal)])  # fmt: skip
+        for compiled, loop in zip(*results, strict=True):
+            assert np.array_equal(compiled[0], loop[0]) and np.array_equal(compiled[1], loop[1])
+    env.close()
