@@ -91,6 +91,8 @@ class TerminalSets:
         self.noise_s, self.noise_d, self.noise_vd = float(noise[0]), float(noise[2]), float(noise[3])
         """The worst measurement error of a TV's s, d and v_d [m, m, m/s]."""
         lanes = self.geometry.lanes
+        self._bands: dict[bytes, tuple[float, float]] = {}
+        """The last few states' body bands (:meth:`_body_band`)."""
         self._phantoms = np.zeros((lanes, len(TV_FEATURES)))
         """One stopped phantom per lane (its s set per step): in the lane's centre, a car's
         width (at most the lane's), ``phantom_length`` long, keeping its lane."""
@@ -184,8 +186,7 @@ class TerminalSets:
         s_now = float(x_start[0]) if s_now is None else s_now
         lane = self.geometry.lane_index(float(x_terminal[2]))
         centre = float(self.geometry.lane_centre(lane))
-        _, half_d = self.model.footprint_half(np.asarray(x_start, dtype=float)[None], 0.0)
-        band = (float(x_start[2]) - float(half_d[0]), float(x_start[2]) + float(half_d[0]))
+        band = self._body_band(x_start)
         relevant = self.relevant_ahead(s_now, centre, obstacles, band)
         rows, s_end = obstacles.rows, obstacles.s_end
         gaps = (self.ego_length + rows[:, TV_COLUMN["length"]]) / 2 + self.settings.terminal_gap
@@ -221,6 +222,19 @@ class TerminalSets:
             steering, heading = self.model.steady_steering(float(x_terminal[0]), float(x_terminal[2]))
             return Terminal(max_speed, rear_rows, min_s, steering, heading, d_band)
         return Terminal(max_speed, rear_rows, min_s, 0.0, 0.0, d_band)
+
+    def _body_band(self, x) -> tuple[float, float]:
+        """The strip of road (d) the EV's body covers at state x, turned as the model turns it;
+        remembered for the last few states (a planner step asks for the same ones again)."""
+        key = np.asarray(x, dtype=float).tobytes()
+        band = self._bands.get(key)
+        if band is None:
+            _, half_d = self.model.footprint_half(np.asarray(x, dtype=float)[None], 0.0)
+            band = (float(x[2]) - float(half_d[0]), float(x[2]) + float(half_d[0]))
+            if len(self._bands) >= 16:
+                self._bands.clear()
+            self._bands[key] = band
+        return band
 
     def governor(self, x0, x_terminal, obstacles: Obstacles, steps: int, v_ref: float, margin: float) -> float:
         """The SMPC's speed reference (``speed_governor``): the least of

@@ -77,11 +77,40 @@ def strip_factors(s_edges, d_edges, mean, std_s, std_d, lengths, widths):
         for m in range(n_m):
             for h in range(n_h):
                 mean_s, mean_d = mean[t, m, h, 0], mean[t, m, h, 2]
-                for i in range(n_s):
+                first, stop = _live_cells(s_edges[h], half_l, mean_s, std_s[h])
+                for i in range(first, stop):
                     f_s[t, m, h, i] = _mass(s_edges[h, i] - half_l, s_edges[h, i + 1] + half_l, mean_s, std_s[h])
-                for j in range(n_d):
+                first, stop = _live_cells(d_edges, half_w, mean_d, std_d[h])
+                for j in range(first, stop):
                     f_d[t, m, h, j] = _mass(d_edges[j] - half_w, d_edges[j + 1] + half_w, mean_d, std_d[h])
     return f_s, f_d
+
+
+@njit(cache=True)
+def _live_cells(edges, half, mean, std):
+    """The cells [first, stop) along one axis whose mass :func:`_mass` does not saturate to
+    0: the dilated cells' ends rise with the index, so the saturated ones below the mean are
+    a prefix and those above it a suffix, found by bisection on _mass's own tests (every
+    cell with a point mass, Sigma = 0)."""
+    n = edges.shape[0] - 1
+    if not std > 0:
+        return 0, n
+    low, high = 0, n  # first cell whose upper end is not saturated below
+    while low < high:
+        mid = (low + high) // 2
+        if (edges[mid + 1] + half - mean) / std <= LOWER_SATURATED:
+            low = mid + 1
+        else:
+            high = mid
+    first = low
+    high = n  # first cell whose lower end is saturated above
+    while low < high:
+        mid = (low + high) // 2
+        if (edges[mid] - half - mean) / std >= UPPER_SATURATED:
+            high = mid
+        else:
+            low = mid + 1
+    return first, low
 
 
 @njit(cache=True)

@@ -70,6 +70,8 @@ def test_strip_factors_and_pog_match_the_numpy_form() -> None:
     f_s, f_d = strip_factors(strips.s_edges(), strips.d_edges(), mean, prediction.std_s, prediction.std_d,
                              lengths, widths)  # fmt: skip
     ref_s, ref_d = _factors(strips, prediction, lengths, widths, "exact")
+    # every cell through the elementwise mass: the same bits (the bisection skips no live cell)
+    assert np.array_equal(f_s, ref_s) and np.array_equal(f_d, ref_d)
     np.testing.assert_allclose(f_s, ref_s, rtol=0, atol=4.5e-16)
     np.testing.assert_allclose(f_d, ref_d, rtol=0, atol=4.5e-16)
     assert f_s.max() > 0.5 and f_d.max() > 0.5  # the TVs lie in the strips
