@@ -88,7 +88,9 @@ class MPCQP:
         self._q = np.zeros(self.n_z)
         self._start = np.zeros(self.n_z)
         self._infinity = float(self.solver.constant("OSQP_INFTY"))
-        self._native = getattr(self.solver, "_solver", None)
+        native = getattr(self.solver, "_solver", None)
+        calls = ("update_data_vec", "update_data_mat", "warm_start", "solve", "info", "solution")
+        self._native = native if native is not None and all(hasattr(native, c) for c in calls) else None
         """The OSQP extension object behind the Python wrapper: updated and solved directly,
         the wrapper's per-call bookkeeping (a namespace of every info field, the derivative
         cache) costs as much as a small solve's iterations. The same calls with the same
