@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -137,10 +138,18 @@ def _option(option: Any, kind: str, key: str) -> Any:
     return option
 
 
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """``get_type_hints`` of a config dataclass, evaluated once per class (it evaluates every
+    annotation anew: a fifth of a mixture env's reset)."""
+    return get_type_hints(cls)
+
+
+@functools.cache
 def _sections(cls: type) -> dict[str, type]:
     """List-valued fields of ``cls`` whose items are dataclasses that may hold specs."""
     out = {}
-    for name, hint in get_type_hints(cls).items():
+    for name, hint in _hints(cls).items():
         if get_origin(hint) is tuple:
             args = get_args(hint)
             if len(args) == 2 and args[1] is Ellipsis and dataclasses.is_dataclass(args[0]):
@@ -152,7 +161,7 @@ def _walk(data: Any, cls: type, path: Path, only: Sequence[str] | None, found: l
     """Collect the specs of a mapping ``data`` meant for dataclass ``cls``."""
     if not isinstance(data, Mapping):
         return  # build() reports the type error, naming the key
-    hints = get_type_hints(cls)
+    hints = _hints(cls)
     sections = _sections(cls)
     for name, value in data.items():
         if name not in hints:
