@@ -7,8 +7,9 @@ Writes the runner's files plus ``failsafe_summary.md`` (the per-family table the
 quotes) and ``failsafe.md`` (the tables: episodes, errors, collisions at
 fault and not, with the 95 % Wilson upper bound of the at-fault rate, episodes with monitor
 violations and their Wilson upper bound, emergency steps, mean speed, failsafe rate, RMS
-jerk, smallest body distance; every remaining SMPC + FMPC collision and violation with its
-cause), ``failsafe.json`` and ``failsafe.png``. ``--report`` redraws them from a run.
+jerk, smallest body distance; SMPC + FMPC's collisions by kind and by what it applied most
+in the 2 s before; every remaining SMPC + FMPC collision and violation with its cause),
+``failsafe.json`` and ``failsafe.png``. ``--report`` redraws them from a run.
 
 Usage: ``python scripts/failsafe_campaign.py [--episodes 1000] [--workers 2] [--resume] --out results/failsafe``
 (``--executor ray --ray-address auto`` runs the episodes as Ray tasks on a running cluster).
@@ -119,7 +120,48 @@ def report_data(rows: Sequence[dict[str, Any]], figures: dict[str, Any], wall: d
                        f"{r.get('collision_kind', '')}, {_fault(r)}, "
                        f"{r.get('collision_cause', '') or 'no cause recorded'}" for r in hits],
         "causes": campaign_report.cause_lines(rows, "smpc_fmpc"),
+        "collision_kinds": collision_kinds(hits),
     }  # fmt: skip
+
+
+def collision_kinds(hits: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per scenario, SMPC + FMPC's collisions by kind and by what it applied most in the last
+    2 s before the contact (read from the episode's cause, ``metrics._collision_cause``): a
+    car from behind while the failsafe braked tells another story than one while the SMPC
+    drove on."""
+    out: dict[str, dict[str, Any]] = {}
+    for r in hits:
+        entry = out.setdefault(r["scenario"], {"collisions": 0, "at_fault": 0, "kinds": {}, "applied": {}})
+        entry["collisions"] += 1
+        entry["at_fault"] += campaign_report.number(r, "collision_at_fault") > 0
+        kind = r.get("collision_kind", "") or "unknown"
+        entry["kinds"][kind] = entry["kinds"].get(kind, 0) + 1
+        mostly = _mostly_applied(r.get("collision_cause", ""))
+        entry["applied"][mostly] = entry["applied"].get(mostly, 0) + 1
+    return out
+
+
+def _mostly_applied(cause: str) -> str:
+    """The input source the EV applied most in its last 2 s ("applied in the last 2 s: a n, b m",
+    most common first), or "unknown"."""
+    _, found, applied = cause.partition("applied in the last 2 s: ")
+    return applied.split(", ")[0].rsplit(" ", 1)[0] if found and applied else "unknown"
+
+
+def _kinds_table(kinds: dict[str, dict[str, Any]]) -> list[str]:
+    if not kinds:
+        return ["None."]
+    names = sorted({k for e in kinds.values() for k in e["kinds"]})
+    sources = sorted({a for e in kinds.values() for a in e["applied"]})
+    lines = ["| family | TV behaviour | TV bounds | collisions | at fault | "
+             + " | ".join(names) + " | " + " | ".join(f"mostly {a}" for a in sources) + " |",
+             "|---|---|---|---|---|" + "---|" * (len(names) + len(sources))]  # fmt: skip
+    for scenario, e in kinds.items():
+        cells = [str(e["kinds"].get(k, 0)) for k in names] + [str(e["applied"].get(a, 0)) for a in sources]
+        lines.append(
+            f"| {' | '.join(group_key(scenario))} | {e['collisions']} | {e['at_fault']} | {' | '.join(cells)} |"
+        )
+    return lines
 
 
 def markdown(data: dict[str, Any]) -> str:
@@ -145,6 +187,8 @@ def markdown(data: dict[str, Any]) -> str:
     out += ["", "## Per family, TV behaviour and bound set", "", summary(figures), "",
             "## Every agent", "", "\n".join(lines), ""]  # fmt: skip
     out += [f"**Errored episodes: {len(data['errors'])}.**", *[f"- {line}" for line in data["errors"]], ""]
+    out += ["## SMPC + FMPC collisions by kind and by what the EV applied most in the last 2 s", "",
+            *_kinds_table(data.get("collision_kinds", {})), ""]  # fmt: skip
     out += [f"**SMPC + FMPC collisions: {len(data['collisions'])}** (each with its cause):", ""]
     out += [f"- {line}" for line in data["collisions"]]
     out += [

@@ -199,6 +199,26 @@ def test_the_failsafe_report_is_what_its_json_makes(tmp_path: Path) -> None:
     assert campaign.markdown(data) == text == (tmp_path / "failsafe.md").read_text()
     assert (tmp_path / "failsafe_summary.md").read_text() == campaign.summary(data["figures"]) + "\n"
     assert "| cut_in | responsible | thesis | IDM / MOBIL | 2 | 0 |" in text and "Seeds 4000-4001." in text
+    assert "## SMPC + FMPC collisions by kind" in text  # none here: SMPC + FMPC did not run
+
+
+def test_the_failsafe_report_counts_collisions_by_kind_and_by_what_the_ev_applied() -> None:
+    campaign = _script("failsafe_campaign")
+    scenario = "family:dense:tv_bounds=thesis:tv_behaviour=responsible"
+    cause = "hit tv={}: the monitor never named it; applied in the last 2 s: {}"
+    hits = [
+        {"scenario": scenario, "collision_at_fault": "0.0", "collision_kind": "from_behind",
+         "collision_cause": cause.format(2, "failsafe_replan 9, smpc 1")},
+        {"scenario": scenario, "collision_at_fault": "0.0", "collision_kind": "from_behind",
+         "collision_cause": cause.format(4, "smpc 6, failsafe_replan 4")},
+        {"scenario": scenario, "collision_at_fault": "1.0", "collision_kind": "side", "collision_cause": ""},
+    ]  # fmt: skip
+    kinds = campaign.collision_kinds(hits)[scenario]
+    assert kinds == {"collisions": 3, "at_fault": 1, "kinds": {"from_behind": 2, "side": 1},
+                     "applied": {"failsafe_replan": 1, "smpc": 1, "unknown": 1}}  # fmt: skip
+    table = campaign._kinds_table({scenario: kinds})
+    assert table[0].startswith("| family | TV behaviour | TV bounds | collisions | at fault | from_behind | side |")
+    assert table[2] == "| dense | responsible | thesis | 3 | 1 | 2 | 1 | 1 | 1 | 1 |"
 
 
 def test_executor_throughput_times_both_executors_on_the_same_episodes(tmp_path: Path) -> None:
