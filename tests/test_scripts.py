@@ -268,3 +268,49 @@ def test_assumption_stress_writes_its_table_and_redraws_it_from_its_rows(tmp_pat
     assert "| TV noise and acceleration bounds, SMPC + FMPC: collisions / flagged | " in table
     assert stress.main([*argv, "--report"]) == 0
     assert (tmp_path / "stress.md").read_text() == table
+
+
+def _rear_end_log(tv_ahead: tuple[float, float] | None, beside: tuple[float, float] | None):
+    """An EV in lane 1 of 3 braking from 20 m/s to a standstill over 10 steps (0.2 s), hit
+    from behind by TV 0; optional TVs ahead in its lane and in lane 2 (gap at the end, speed)."""
+    import numpy as np
+
+    from agents.episode import EpisodeLog
+
+    log = EpisodeLog("family:mixed", "smpc_fmpc", 1, road=(3, 3.5), dt=0.2)
+    speeds = [20.0] * 5 + list(np.linspace(20.0, 0.2, 10))
+    s = 100.0
+    for k, v in enumerate(speeds):
+        s += v * 0.2
+        log.ego.append(np.array([s, 5.25, v, 0.0, v, 0.0]))
+        log.inputs.append(np.array([-6.0 if k >= 5 else 0.0, 0.0]))
+        rows = [[s - 8.0, 9.0, 5.25, 0.0]]
+        for tv, d in ((tv_ahead, 5.25), (beside, 8.75)):
+            if tv is not None:
+                rows.append([s + tv[0], tv[1], d, 0.0])
+        log.tvs.append(np.array(rows))
+    log.contact = {"tv": 0, "time": 3.0, "kind": "from_behind", "at_fault": False, "delta_v": 4.0}
+    return log
+
+
+def test_rear_end_causes_name_what_the_ev_stopped_for() -> None:
+    script = _script("rear_end_causes")
+    beside = script.analyse(_rear_end_log(None, (7.0, 0.0)), 0.2)
+    assert beside["cause"] == "stopped car beside" and beside["beside"] == [[7.0, 0.0, 2]]
+    assert beside["lane"] == 1 and beside["speed_before"] == 20.0 and beside["slow_down_from"] == 1.8
+    assert beside["hardest_braking"] == 6.0 and beside["hitter_speed"] == 9.0 and beside["ahead"] is None
+    # a stopped car ahead in the EV's own lane is the reason, whatever stands beside
+    ahead = script.analyse(_rear_end_log((15.0, 0.0), (7.0, 0.0)), 0.2)
+    assert ahead["cause"] == "slow car ahead" and ahead["ahead"] == [15.0, 0.0]
+    # a faster car ahead and a moving car beside explain nothing
+    other = script.analyse(_rear_end_log((30.0, 25.0), (7.0, 20.0)), 0.2)
+    assert other["cause"] == "other" and other["beside"] == []
+    rows = [{"agent": "smpc_fmpc", "status": "ok", "collision": "1.0", "collision_kind": "from_behind"},
+            {"agent": "smpc_fmpc", "status": "ok", "collision": "1.0", "collision_kind": "rear_end"},
+            {"agent": "idm", "status": "ok", "collision": "1.0", "collision_kind": "from_behind"},
+            {"agent": "smpc_fmpc", "status": "ok", "collision": "0.0", "collision_kind": ""}]  # fmt: skip
+    assert script.collisions(rows, "smpc_fmpc") == rows[:1]
+    found = [{"scenario": "mixed", "seed": 1, "ego_model": "point_mass", **beside}]
+    text = script.markdown(found, "smpc_fmpc", 3)
+    assert "1 of the run's 3 from-behind collisions" in text and "| stopped car beside | 1 |" in text
+    assert "| slow car ahead | 0 |" in text and "7 m, 0 (lane 2)" in text
