@@ -44,7 +44,15 @@ from agents.rl import (
     versions,
 )
 from gridmpc_env.families import is_family
-from gridmpc_env.mixture import EGO_MODELS, MIXTURE_ALIAS, TRAINING_MIXTURE, TRAINING_SEEDS, FamilyMixture
+from gridmpc_env.mixture import (
+    EGO_MODELS,
+    MIXTURE_ALIAS,
+    TRAINING_ENV,
+    TRAINING_MIXTURE,
+    TRAINING_SEEDS,
+    FamilyMixture,
+)
+from gridmpc_env.stock import is_stock
 from gridmpc_env.wrappers import OBSERVATIONS, rl_observation
 
 EVAL_SEED = 100_000
@@ -97,11 +105,12 @@ def make_env(scenario: str, observation: str = "road", ego_model: str = "point_m
     :data:`gridmpc_env.mixture.TRAINING_MIXTURE`."""
     if scenario == MIXTURE_ALIAS:
         scenario = ",".join(TRAINING_MIXTURE)
+    lean = TRAINING_ENV if observation == "road" else {}  # what the road observation does not read
     if is_family(scenario.split(",")[0]):
         if observation != "road":
             raise ValueError(f"a mixture of families needs --observation road (its roads vary), got '{observation}'")
-        return rl_observation(FamilyMixture(scenario.split(","), ego_model), observation)
-    return rl_observation(gridmpc_env.make_env(scenario), observation)
+        return rl_observation(FamilyMixture(scenario.split(","), ego_model, config=lean), observation)
+    return rl_observation(gridmpc_env.make_env(scenario, None if is_stock(scenario) else lean), observation)
 
 
 def evaluate(model: Any, env: gym.Env, episodes: int) -> dict[str, float]:

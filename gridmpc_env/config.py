@@ -272,6 +272,10 @@ class ObservationConfig:
     """What planners may assume beyond the detection range. ``unknown``: anything, a stopped
     car just beyond it too (fail-safe planning's assumption). ``free``: nothing is there (a
     map or V2X could tell; the thesis presets, whose TVs are all scripted and seen)."""
+    occupancy: bool = True
+    """Compute the ``occupancy`` channel. Off: the observation has no ``occupancy`` key
+    (the planner and the ``road`` RL observation do not read it; RL training turns it off,
+    the env steps about twice as fast with ``distance_metrics`` off too)."""
 
     def __post_init__(self) -> None:
         check(self.max_tvs >= 1, "max_tvs", f"must be >= 1, got {self.max_tvs}")
@@ -342,6 +346,11 @@ class EnvConfig:
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
+    distance_metrics: bool = True
+    """Measure the closest body distance and time to collision at every sub-step
+    (``info['min_distance']``, ``info['min_ttc']``: the benchmark's ``min_distance`` and
+    ``min_ttc``). Off (RL training): both are NaN; collisions, their kind and fault are
+    found as before, and the episode is the same."""
     start_check: bool = False
     """Redraw an episode whose start already has no safe fallback: full braking in the
     lane from the first state violates the safety monitor (``gridmpc_env.safety``), so

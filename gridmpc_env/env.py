@@ -91,7 +91,7 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._measured = np.zeros((0, 4))
         self._crashed = False
         self._offroad = False
-        self.contacts = ContactTracker(self.geometry.lane_width)
+        self.contacts = ContactTracker(self.geometry.lane_width, self.config.distance_metrics)
         self.contact: Contact | None = None
         """The episode's first contact with its at-fault classification (None: none)."""
         self.redraws = {"placement": 0, "start": 0}
@@ -113,7 +113,7 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         super().reset(seed=seed)
         self.time = 0.0
         self._crashed = self._offroad = False
-        self.contacts = ContactTracker(self.geometry.lane_width)
+        self.contacts = ContactTracker(self.geometry.lane_width, self.config.distance_metrics)
         self.contact = None
         self._start_episode()
         obs = self._observe()

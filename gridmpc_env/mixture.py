@@ -11,13 +11,13 @@ traffic vary, so the policy needs an observation that does not depend on them
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from gridmpc_env._validation import ConfigError
+from gridmpc_env._validation import ConfigError, deep_merge
 from gridmpc_env.families import is_family, load_family, parse_family
 
 EGO_MODELS = ("point_mass", "bicycle")
@@ -28,6 +28,9 @@ TRAINING_MIXTURE = (
 )
 """What the RL baselines train on (``--scenario mixture``): the ``safety`` family and the five
 hard families with both TV bound presets, each with the TV behaviours it sweeps."""
+TRAINING_ENV = {"observation": {"occupancy": False}, "distance_metrics": False}
+"""Env overrides of RL training with the ``road`` observation: it reads neither the occupancy
+channel nor the body distances, and the episodes stay the same without them."""
 MIXTURE_ALIAS = "mixture"
 TRAINING_SEEDS = 10_000_000
 """Unseeded resets draw episode seeds from [TRAINING_SEEDS, 2^31): training episodes stay
@@ -37,7 +40,10 @@ apart from every benchmark, development and validation seed (all below)."""
 class FamilyMixture(gym.Wrapper):
     """A ``gridmpc-highway-v0`` env rebuilt at every reset from a family draw."""
 
-    def __init__(self, families: Sequence[str], ego_model: str = "point_mass", render_mode: str | None = None) -> None:
+    def __init__(self, families: Sequence[str], ego_model: str = "point_mass", render_mode: str | None = None,
+                 config: Mapping[str, Any] | None = None) -> None:  # fmt: skip
+        """``config``: env overrides put on every draw (for example RL training's
+        :data:`gridmpc_env.mixture.TRAINING_ENV`); they must not touch what the families draw."""
         if not families:
             raise ConfigError("FamilyMixture needs at least one family")
         for name in families:
@@ -48,6 +54,7 @@ class FamilyMixture(gym.Wrapper):
         self.names = list(families)
         self.families = [(load_family(n), parse_family(n)) for n in self.names]
         self.ego_model = ego_model
+        self.config = dict(config or {})
         self.render_mode_ = render_mode
         self.drawn: dict[str, Any] = {}
         """What the current episode drew: family name, seed, lanes, curvature."""
@@ -64,6 +71,7 @@ class FamilyMixture(gym.Wrapper):
         behaviour = behaviours[int(np.random.default_rng([seed, 0x314]).integers(len(behaviours)))]
         overrides = family.sample(seed, behaviour, options.bounds)
         overrides["ego"] = {**overrides["ego"], "model": self.ego_model}
+        overrides = deep_merge(overrides, self.config)
         self.drawn = {"family": self.names[int(pick)], "behaviour": behaviour, "seed": seed,
                       "lanes": overrides["road"]["lanes"], "curvature": overrides["road"]["curvature"]}  # fmt: skip
         return make_env(family.base, overrides, render_mode=self.render_mode_)

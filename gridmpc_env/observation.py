@@ -21,9 +21,11 @@ TV_COLUMN = {name: i for i, name in enumerate(TV_FEATURES)}
 """Column of each TV feature in ``obs['tvs']``: the one index map every reader of TV rows uses."""
 
 
-def validate_observation(obs: object, space: spaces.Dict, keys: Sequence[str] = ("ego", "tvs", "occupancy")) -> None:
-    """Raise a ValueError naming the key if ``obs`` lacks one of ``keys``, has the wrong shape
-    there, or holds NaN / inf: what an agent checks before it acts on an observation."""
+def validate_observation(obs: object, space: spaces.Dict, keys: Sequence[str] | None = None) -> None:
+    """Raise a ValueError naming the key if ``obs`` lacks one of ``keys`` (default: every key
+    of ``space``), has the wrong shape there, or holds NaN / inf: what an agent checks before
+    it acts on an observation."""
+    keys = list(space.spaces) if keys is None else keys
     if not isinstance(obs, dict):
         raise ValueError(f"observation must be a dict with keys {list(keys)}, got {type(obs).__name__}")
     for key in keys:
@@ -63,15 +65,15 @@ class ObservationBuilder:
         ego_high = np.array([span, 2 * width, 100.0, 100.0, 100.0, np.pi], dtype=np.float32)
         tv_low = np.array([0.0, -span, -100.0, -width, -100.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
         tv_high = np.array([1.0, span, 100.0, 2 * width, 100.0, 50.0, 10.0, 1.0, 1.0, width], dtype=np.float32)
-        return spaces.Dict(
-            {
-                "ego": spaces.Box(ego_low, ego_high, dtype=np.float32),
-                "tvs": spaces.Box(
-                    np.tile(tv_low, (self.max_tvs, 1)), np.tile(tv_high, (self.max_tvs, 1)), dtype=np.float32
-                ),
-                "occupancy": spaces.Box(0.0, 1.0, shape=self.grid_shape, dtype=np.float32),
-            }
-        )
+        boxes: dict[str, spaces.Space] = {
+            "ego": spaces.Box(ego_low, ego_high, dtype=np.float32),
+            "tvs": spaces.Box(
+                np.tile(tv_low, (self.max_tvs, 1)), np.tile(tv_high, (self.max_tvs, 1)), dtype=np.float32
+            ),
+        }
+        if self.config.observation.occupancy:
+            boxes["occupancy"] = spaces.Box(0.0, 1.0, shape=self.grid_shape, dtype=np.float32)
+        return spaces.Dict(boxes)
 
     def measure(self, tvs: Sequence[TargetVehicle], rng: np.random.Generator) -> np.ndarray:
         """Observed TV states [s, v_s, d, v_d], shape (n, 4), with bounded noise if enabled (eq. 3.15)."""
@@ -105,8 +107,9 @@ class ObservationBuilder:
                 lc_d = self.geometry.lane_centre(tv.lc_lane)
                 table[tv.index] = (1.0, s, vs, d, vd, tv.LENGTH, tv.WIDTH, tv.config.told_p_lk, tv.config.p_lc, lc_d)
         window = window_around(ego.s, self.grid, self.geometry.width)
-        occupancy = self.occupancy(window, table)
-        return {"ego": ego_vec, "tvs": table, "occupancy": occupancy}, window
+        if not self.config.observation.occupancy:
+            return {"ego": ego_vec, "tvs": table}, window
+        return {"ego": ego_vec, "tvs": table, "occupancy": self.occupancy(window, table)}, window
 
     def occupancy(self, window: GridWindow, table: np.ndarray) -> np.ndarray:
         """POG at the current step (h = 0): every maneuver predicts the same position, so the

@@ -1,6 +1,8 @@
-"""Env throughput: steps/s of gridmpc-highway-v0 next to highway-env's highway-fast-v0.
+"""Env throughput: steps/s of gridmpc-highway-v0 next to highway-env's highway-fast-v0, and
+of RL training's mixture with and without its lean overrides (:data:`TRAINING_ENV`: no
+occupancy channel, no body distances; the same episodes).
 
-Both envs are timed in the same run, without rendering, with random actions from a
+All envs are timed in the same run, without rendering, with random actions from a
 seeded generator. Run: ``gridmpc-env-bench`` or ``python scripts/env_speed.py``.
 """
 
@@ -16,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import gridmpc_env  # noqa: F401  (registers the env)
+from gridmpc_env.mixture import TRAINING_ENV, TRAINING_MIXTURE, FamilyMixture
 
 
 def steps_per_second(env: gym.Env, steps: int, seed: int) -> float:
@@ -40,10 +43,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=2000, help="steps per env (default 2000)")
     parser.add_argument("--tvs", type=int, default=4, help="TVs in random_two_lane (default 4)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=2, help="turns of the mixture's full and lean runs (best kept)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
-    if args.steps <= 0 or args.tvs < 1:
-        parser.error("--steps must be > 0 and --tvs >= 1")
+    if args.steps <= 0 or args.tvs < 1 or args.rounds < 1:
+        parser.error("--steps and --rounds must be > 0 and --tvs >= 1")
     ours = gym.make(
         "gridmpc-highway-v0",
         scenario="random_two_lane",
@@ -56,12 +60,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     names = list(results)
     ratio = results[names[0]] / results[names[1]]
+    # the training mixture, full and lean, taking turns so that machine load hits both alike
+    mixture = {
+        "full": FamilyMixture(list(TRAINING_MIXTURE)),
+        "lean": FamilyMixture(list(TRAINING_MIXTURE), config=TRAINING_ENV),
+    }
+    rates: dict[str, list[float]] = {name: [] for name in mixture}
+    for _ in range(args.rounds):
+        for name, env in mixture.items():
+            rates[name].append(steps_per_second(env, args.steps, args.seed))
+    for name in mixture:
+        results[f"training mixture (point mass), {name}"] = max(rates[name])
+    lean_ratio = max(rates["lean"]) / max(rates["full"])
     for name, rate in results.items():
         print(f"{name:50s} {rate:9.1f} steps/s")
-    print(f"{'ratio':50s} {ratio:9.1f} x")
+    print(f"{'ratio to highway-fast-v0':50s} {ratio:9.1f} x")
+    print(f"{'training mixture: lean / full':50s} {lean_ratio:9.2f} x")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({**results, "ratio": ratio}, f, indent=2)
+            json.dump({**results, "ratio": ratio, "lean_ratio": lean_ratio}, f, indent=2)
     return 0
 
 

@@ -58,6 +58,8 @@ class RLObservation(gym.ObservationWrapper[Any, np.ndarray, dict[str, np.ndarray
                 raise ValueError("as_dict=True needs occupancy_pool (the Dict holds the pooled grid)")
             self.observation_space = box
             return
+        if not base.config.observation.occupancy:
+            raise ValueError("occupancy_pool needs the env's occupancy channel: observation.occupancy is off")
         n_s, n_d = base.observer.grid_shape
         ps, pd = occupancy_pool
         if ps < 1 or pd < 1:

@@ -108,17 +108,19 @@ class ContactTracker:
     """Per episode: the closest body distance and TTC at every sub-step, when each TV was
     last laterally apart from the EV, and the classification of the first contact."""
 
-    def __init__(self, lane_width: float) -> None:
+    def __init__(self, lane_width: float, distances: bool = True) -> None:
         self.lane_width = lane_width
+        self.distances = distances
+        """Measure body distances and TTC (off: they stay NaN; the lateral bookkeeping the
+        classification needs goes on)."""
         self.apart: dict[int, tuple[float, bool]] = {}
         """TV index -> (time, whether its own lateral motion was closing the gap) when it
         was last laterally apart from the EV."""
-        self.min_distance = math.inf
-        self.min_ttc = math.inf
+        self.reset_step()
 
     def reset_step(self) -> None:
-        """Start a decision step: its minima start afresh."""
-        self.min_distance = self.min_ttc = math.inf
+        """Start a decision step: its minima start afresh (NaN: not measured)."""
+        self.min_distance = self.min_ttc = math.inf if self.distances else math.nan
 
     def measure(self, time: float, ego: Body, tvs: Sequence[Body]) -> None:
         """Body distances and TTC now, and the TVs' lateral band bookkeeping.
@@ -131,9 +133,23 @@ class ContactTracker:
             return
         offsets = np.array([tv.position for tv in tvs]) - ego.position
         centre = np.linalg.norm(offsets, axis=1)
+        near = centre < NEAR
+        if self.distances:
+            self._distances(ego, tvs, offsets, centre, near)
+        d_ev, half_ev, vd_ev = ego.d, lateral_half(ego), ego.road_velocity()[1]
+        for i in np.flatnonzero(near):
+            tv = tvs[int(i)]
+            d, half = tv.d, lateral_half(tv)
+            if abs(d - d_ev) >= half + half_ev:
+                toward = math.copysign(1.0, d_ev - d)  # from the TV toward the EV
+                mine, theirs = toward * tv.road_velocity()[1], -toward * vd_ev
+                self.apart[int(i)] = (time, mine >= CUT_IN_SPEED and mine > theirs)
+
+    def _distances(self, ego: Body, tvs: Sequence[Body], offsets: np.ndarray, centre: np.ndarray,
+                   near: np.ndarray) -> None:  # fmt: skip
+        """Lower this step's minimum body distance and TTC by the TVs that can."""
         radii = np.array([np.hypot(tv.LENGTH, tv.WIDTH) / 2 for tv in tvs]) + np.hypot(ego.LENGTH, ego.WIDTH) / 2
         lower = np.maximum(centre - radii, 0.0)
-        near = centre < NEAR
         velocities = np.array([tv.velocity for tv in tvs])
         relative = velocities - ego.velocity  # of the TVs, seen from the EV
         closing = np.maximum(-np.einsum("ij,ij->i", offsets, relative) / np.maximum(centre, 1e-9), 0.0)
@@ -149,14 +165,6 @@ class ContactTracker:
             distance, ttc = distance_and_contact_time(ego.polygon()[:4], polygons, ego.velocity, velocities[exact])
             self.min_distance = min(self.min_distance, float(distance.min()))
             self.min_ttc = min(self.min_ttc, float(ttc.min()))
-        d_ev, half_ev, vd_ev = ego.d, lateral_half(ego), ego.road_velocity()[1]
-        for i in np.flatnonzero(near):
-            tv = tvs[int(i)]
-            d, half = tv.d, lateral_half(tv)
-            if abs(d - d_ev) >= half + half_ev:
-                toward = math.copysign(1.0, d_ev - d)  # from the TV toward the EV
-                mine, theirs = toward * tv.road_velocity()[1], -toward * vd_ev
-                self.apart[int(i)] = (time, mine >= CUT_IN_SPEED and mine > theirs)
 
     def classify(
         self, time: float, ego: Body, tv: Body, index: int, before: tuple[tuple[float, float, float, float], ...]

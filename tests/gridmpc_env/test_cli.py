@@ -23,6 +23,7 @@ def test_demo_bad_scenario_is_a_clean_error(tmp_path: Path, capsys) -> None:
 
 def test_speed_benchmark_runs(tmp_path: Path) -> None:
     out = tmp_path / "speed.json"
-    assert speed_benchmark.main(["--steps", "30", "--json", str(out)]) == 0
+    assert speed_benchmark.main(["--steps", "30", "--rounds", "1", "--json", str(out)]) == 0
     figures = json.loads(out.read_text())
-    assert figures["ratio"] > 0
+    assert figures["ratio"] > 0 and figures["lean_ratio"] > 0
+    assert {"training mixture (point mass), full", "training mixture (point mass), lean"} <= set(figures)
