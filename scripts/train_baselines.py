@@ -71,8 +71,14 @@ class Run:
     def argv(self) -> list[str]:
         return ["--algo", self.algo, "--scenario", self.scenario, "--ego-model", self.ego_model,
                 "--timesteps", str(self.timesteps), "--seed", str(self.seed), "--eval-freq", str(self.eval_freq),
-                "--eval-episodes", str(self.eval_episodes), "--out", str(self.model),
+                "--eval-episodes", str(self.eval_episodes), "--out", str(_from_root(self.model)),
                 *(x for key, value in self.overrides for x in ("--set", f"{key}={value}"))]  # fmt: skip
+
+
+def _from_root(path: Path) -> Path:
+    """``path`` relative to the project root where it lies inside it: the trainings run there,
+    and the manifest's command then works on any checkout."""
+    return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
 
 
 def load_runs(config: Path) -> list[Run]:

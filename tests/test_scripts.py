@@ -185,6 +185,16 @@ def test_train_baselines_trains_every_seed_reports_and_selects(tmp_path: Path) -
     assert chosen["onnx"]["file"] == "ppo_point_mass.onnx" and (models / "ppo_point_mass.onnx").is_file()
 
 
+def test_train_baselines_names_the_model_from_the_project_root() -> None:
+    """A manifest's command works on any checkout: a run inside the project is given its
+    path from the root (the trainings run there); one outside keeps its own."""
+    driver = _script("train_baselines")
+    inside = driver.Run("ppo", "point_mass", 0, 64, 64, 1, "mixture", ROOT / "models" / "runs")
+    outside = driver.Run("ppo", "point_mass", 0, 64, 64, 1, "mixture", Path("/elsewhere/runs"))
+    assert inside.argv()[inside.argv().index("--out") + 1] == "models/runs/ppo_point_mass_seed0.zip"
+    assert outside.argv()[outside.argv().index("--out") + 1] == "/elsewhere/runs/ppo_point_mass_seed0.zip"
+
+
 def test_the_failsafe_report_is_what_its_json_makes(tmp_path: Path) -> None:
     """The campaign's page comes from failsafe.json alone, so a committed report can be
     checked against its committed JSON."""
