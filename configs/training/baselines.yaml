@@ -12,4 +12,7 @@ seeds: [0, 1, 2]
 eval_episodes: 50
 algos:
   ppo: {timesteps: 1000000, eval_freq: 50000}
-  sac: {timesteps: 300000, eval_freq: 25000}
+  # SAC's 300k, the budget first planned, had not flattened on the mixture: seed 0 of the point
+  # mass rose from 33 to 59 in validation return over 300k (docs/results/rl_pilots); PPO's 1M had, from
+  # 250k on (models/runs/ppo_point_mass_seed0.png)
+  sac: {timesteps: 1000000, eval_freq: 50000}
