@@ -275,7 +275,7 @@ class ObservationConfig:
     occupancy: bool = True
     """Compute the ``occupancy`` channel. Off: the observation has no ``occupancy`` key
     (the planner and the ``road`` RL observation do not read it; RL training turns it off,
-    the env steps about twice as fast with ``distance_metrics`` off too)."""
+    with ``distance_metrics`` off too the training mixture steps about 1.7x as fast)."""
 
     def __post_init__(self) -> None:
         check(self.max_tvs >= 1, "max_tvs", f"must be >= 1, got {self.max_tvs}")

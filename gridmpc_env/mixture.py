@@ -54,7 +54,7 @@ class FamilyMixture(gym.Wrapper):
         self.names = list(families)
         self.families = [(load_family(n), parse_family(n)) for n in self.names]
         self.ego_model = ego_model
-        self.config = dict(config or {})
+        self.overrides = dict(config or {})
         self.render_mode_ = render_mode
         self.drawn: dict[str, Any] = {}
         """What the current episode drew: family name, seed, lanes, curvature."""
@@ -71,7 +71,7 @@ class FamilyMixture(gym.Wrapper):
         behaviour = behaviours[int(np.random.default_rng([seed, 0x314]).integers(len(behaviours)))]
         overrides = family.sample(seed, behaviour, options.bounds)
         overrides["ego"] = {**overrides["ego"], "model": self.ego_model}
-        overrides = deep_merge(overrides, self.config)
+        overrides = deep_merge(overrides, self.overrides)
         self.drawn = {"family": self.names[int(pick)], "behaviour": behaviour, "seed": seed,
                       "lanes": overrides["road"]["lanes"], "curvature": overrides["road"]["curvature"]}  # fmt: skip
         return make_env(family.base, overrides, render_mode=self.render_mode_)

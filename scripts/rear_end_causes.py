@@ -49,11 +49,17 @@ CAUSES = ("slow car ahead", "stopped car beside", "other")
 S, V_S, D = 0, 1, 2
 
 
-def analyse(log: Any, dt: float) -> dict[str, Any]:
+def lanes_of(d: np.ndarray, road: tuple[int, float]) -> np.ndarray:
+    """Lane indices of lateral positions d on a road of (lanes, lane width), clipped to it
+    (``RoadGeometry.lane_index``, elementwise)."""
+    lanes, width = road
+    return np.clip(np.floor(np.asarray(d, dtype=float) / width), 0, lanes - 1).astype(int)
+
+
+def analyse(log: Any) -> dict[str, Any]:
     """What the EV did before its contact in ``log`` and what, at the contact, it may have
     stopped for."""
-    lanes, width = log.road
-    lane_of = lambda d: int(min(max(np.floor(d / width), 0), lanes - 1))  # noqa: E731
+    dt = log.dt
     ego = np.array(log.ego)
     n = len(ego)
     start = n - 1
@@ -62,9 +68,9 @@ def analyse(log: Any, dt: float) -> dict[str, Any]:
     while start < n - 1 and ego[start + 1, 4] >= ego[start, 4]:
         start += 1  # from the last step before the speed fell
     s, d, speed = float(ego[-1, 0]), float(ego[-1, 1]), float(ego[-1, 4])
-    lane = lane_of(d)
+    lane = int(lanes_of(d, log.road))
     tvs = np.asarray(log.tvs[-1])
-    tv_lanes = np.array([lane_of(row[D]) for row in tvs])
+    tv_lanes = lanes_of(tvs[:, D], log.road)
     gaps = tvs[:, S] - s
     ahead = (tv_lanes == lane) & (gaps > 0) & (gaps < AHEAD)
     beside = (np.abs(tv_lanes - lane) == 1) & (gaps > -10.0) & (gaps < AHEAD) & (tvs[:, V_S] < SLOW)
@@ -141,7 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if log.contact is None or log.contact["kind"] != "from_behind":
             raise SystemExit(f"error: {row['scenario']} seed {row['seed']} did not replay its collision")
         found.append({"scenario": row["scenario"].removeprefix("family:"), "seed": int(row["seed"]),
-                      "ego_model": row.get("ego_model", ""), **analyse(log, log.dt)})  # fmt: skip
+                      "ego_model": row.get("ego_model", ""), **analyse(log)})  # fmt: skip
     write_text_atomic(args.markdown, markdown(found, args.agent, total))
     if args.json:
         write_text_atomic(args.json, json.dumps(found, indent=2) + "\n")

@@ -305,15 +305,15 @@ def _rear_end_log(tv_ahead: tuple[float, float] | None, beside: tuple[float, flo
 
 def test_rear_end_causes_name_what_the_ev_stopped_for() -> None:
     script = _script("rear_end_causes")
-    beside = script.analyse(_rear_end_log(None, (7.0, 0.0)), 0.2)
+    beside = script.analyse(_rear_end_log(None, (7.0, 0.0)))
     assert beside["cause"] == "stopped car beside" and beside["beside"] == [[7.0, 0.0, 2]]
     assert beside["lane"] == 1 and beside["speed_before"] == 20.0 and beside["slow_down_from"] == 1.8
     assert beside["hardest_braking"] == 6.0 and beside["hitter_speed"] == 9.0 and beside["ahead"] is None
     # a stopped car ahead in the EV's own lane is the reason, whatever stands beside
-    ahead = script.analyse(_rear_end_log((15.0, 0.0), (7.0, 0.0)), 0.2)
+    ahead = script.analyse(_rear_end_log((15.0, 0.0), (7.0, 0.0)))
     assert ahead["cause"] == "slow car ahead" and ahead["ahead"] == [15.0, 0.0]
     # a faster car ahead and a moving car beside explain nothing
-    other = script.analyse(_rear_end_log((30.0, 25.0), (7.0, 20.0)), 0.2)
+    other = script.analyse(_rear_end_log((30.0, 25.0), (7.0, 20.0)))
     assert other["cause"] == "other" and other["beside"] == []
     rows = [{"agent": "smpc_fmpc", "status": "ok", "collision": "1.0", "collision_kind": "from_behind"},
             {"agent": "smpc_fmpc", "status": "ok", "collision": "1.0", "collision_kind": "rear_end"},
