@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from agents.ev_model import BicycleModel, PointMassModel
+from agents.infeasibility import REASONS, REGION_MARGIN, point_mass_certificate
 from agents.qp import MPCQP
 from agents.settings import MPCWeights, SolverSettings
 from gridmpc_env.grid.geometry import GridStrips
@@ -148,6 +149,15 @@ class GridMPC:
             bounds_x[0][-1, 0] = terminal.min_s - s0
             if isinstance(model, BicycleModel):
                 x_ref[-1, 3] = terminal.heading
+        if isinstance(model, PointMassModel) and terminal is not None and self.settings.infeasibility_certificate:
+            # FMPCs only: an SMPC is seldom infeasible (5 of 394 QPs with 8 TVs), an FMPC's
+            # re-tries often are, and there the certificate pays for its ~20 us.
+            rows_now = np.zeros((0, 2)) if terminal_rows is None else terminal_rows
+            code, k = point_mass_certificate(x0, model.a, model.b, bounds_x[0], bounds_x[1], bounds_u[0],
+                                             bounds_u[1], regions.a, region_b, rows_now,
+                                             2.0 * self.settings.constraint_tolerance, REGION_MARGIN)  # fmt: skip
+            if code:
+                return self._fail(f"certified infeasible: {REASONS[code].format(step=k + 1)}", start, 0)
         iterations = 0
         u = u_bar
         for _ in range(1 if model.linear else self.settings.sqp_iterations):
