@@ -15,7 +15,8 @@ ahead, and the speed of the car that hit it. Each collision gets one of these ca
 - ``other``: neither.
 
 Usage: ``python scripts/rear_end_causes.py RUN_DIR [--agent smpc_fmpc] [--limit N]
---markdown FILE.md [--json FILE.json]`` (RUN_DIR holds an ``episodes.csv``).
+--markdown FILE.md [--json FILE.json]`` (RUN_DIR holds an ``episodes.csv``; ``--limit``
+re-drives N collisions spread evenly over the run's order, which is scenario by scenario).
 """
 
 from __future__ import annotations
@@ -128,7 +129,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path, help="a benchmark output folder (with episodes.csv)")
     parser.add_argument("--agent", default="smpc_fmpc")
-    parser.add_argument("--limit", type=int, default=0, help="re-drive at most this many collisions (0: all)")
+    parser.add_argument(
+        "--limit", type=int, default=0, help="re-drive this many collisions, spread evenly over the run (0: all)"
+    )
     parser.add_argument("--markdown", type=Path, required=True)
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
@@ -137,8 +140,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"{args.run / 'episodes.csv'} holds no episodes")
     chosen = collisions(rows, args.agent)
     total = len(chosen)
-    if args.limit > 0:
-        chosen = chosen[: args.limit]
+    if 0 < args.limit < total:  # spread evenly over the run, so that every scenario keeps its share
+        chosen = [chosen[i] for i in np.unique(np.linspace(0, total - 1, args.limit).round().astype(int))]
     found = []
     for row in chosen:
         job = benchmark.Job(row["scenario"], args.agent, int(row["episode"]), int(row["seed"]),
