@@ -324,3 +324,22 @@ def test_rear_end_causes_name_what_the_ev_stopped_for() -> None:
     text = script.markdown(found, "smpc_fmpc", 3)
     assert "1 of the run's 3 from-behind collisions" in text and "| stopped car beside | 1 |" in text
     assert "| slow car ahead | 0 |" in text and "7 m, 0 (lane 2)" in text
+
+
+def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3", reason="the 'rl' extra is not installed")
+    from agents import train
+
+    out = tmp_path / "ppo_tiny.zip"
+    assert train.main(["--algo", "ppo", "--scenario", "mixture", "--timesteps", "128", "--seed", "5",
+                       "--eval-freq", "64", "--eval-episodes", "1", "--out", str(out), "--set", "n_envs=2",
+                       "--set", "n_steps=32", "--set", "batch_size=32", "--set", "n_epochs=2"]) == 0  # fmt: skip
+    script = _script("reproduce_training")
+    page = tmp_path / "again.md"
+    assert script.main([str(out.with_suffix(".json")), "--timesteps", "128", "--markdown", str(page)]) == 0
+    rows = [line for line in page.read_text().splitlines() if line.startswith("| ppo_tiny |")]
+    assert len(rows) == 2 and all(row.endswith("| yes |") for row in rows)  # evaluations at 64 and 128 steps
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    manifest["command"] = manifest["command"].replace("--seed 5", "--seed 6")  # another seed: another history
+    out.with_suffix(".json").write_text(json.dumps(manifest))
+    assert script.main([str(out.with_suffix(".json")), "--timesteps", "128"]) == 1

@@ -381,3 +381,28 @@ def test_a_tqc_policy_trains_exports_and_drives_like_its_torch_policy(tmp_path: 
         b, _ = torch_agent.predict(obs)
         np.testing.assert_allclose(a, b, atol=1e-5)
         obs, *_ = env.step(b)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_same_command_trains_the_same_model_bit_for_bit(tmp_path: Path, algo: str) -> None:
+    """Training is reproducible: the manifest's command with its seed, run twice, gives the
+    same policy weights and the same validation history (CPU, one thread), on the mixture."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    small = SMALL_PPO if algo == "ppo" else ["--set", "n_envs=2", "--set", "learning_starts=32",
+                                             "--set", "batch_size=16", "--set", "buffer_size=1000"]  # fmt: skip
+    runs = []
+    for name in ("first", "again"):
+        out = tmp_path / f"{name}.zip"
+        argv = ["--algo", algo, "--scenario", "mixture", "--timesteps", "128", "--seed", "3", "--eval-freq", "64",
+                "--eval-episodes", "1", "--out", str(out), *small]  # fmt: skip
+        assert train.main(argv) == 0
+        model = (PPO if algo == "ppo" else SAC).load(out, device="cpu")
+        manifest = json.loads(out.with_suffix(".json").read_text())
+        history = [{k: v for k, v in entry.items() if k != "wall_s"} for entry in manifest["eval"]["history"]]
+        runs.append((model.policy.state_dict(), history))
+    (weights, history), (weights_again, history_again) = runs
+    assert history == history_again
+    assert weights.keys() == weights_again.keys()
+    assert all(torch.equal(weights[k], weights_again[k]) for k in weights)
