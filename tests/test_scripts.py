@@ -343,3 +343,26 @@ def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_
     manifest["command"] = manifest["command"].replace("--seed 5", "--seed 6")  # another seed: another history
     out.with_suffix(".json").write_text(json.dumps(manifest))
     assert script.main([str(out.with_suffix(".json")), "--timesteps", "128"]) == 1
+
+
+def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> None:
+    """Counts are the sums over the suite's scenarios, speeds the episode-weighted means;
+    a figure the suite cannot give (stock traffic: fault, monitor) is '-'."""
+    script = _script("rl_comparison")
+    default, stock = ROOT / "docs/results/runs/default", ROOT / "docs/results/runs/stock"
+    out = tmp_path / "cmp.md"
+    argv = [f"default={default}", f"stock={stock}", "--agents", "smpc_fmpc,ppo", "--markdown", str(out)]
+    assert script.main(argv) == 0
+    rows = [[cell.strip() for cell in line.split("|")[1:-1]] for line in out.read_text().splitlines()[2:]]
+    assert [row[:2] for row in rows] == [["default", "smpc_fmpc"], ["", "ppo"], ["stock", "smpc_fmpc"], ["", "ppo"]]
+    summary = json.loads((default / "summary.json").read_text())
+    cells = [cell for key, cell in summary.items() if key.endswith("/ppo")]
+    episodes = sum(c["episodes"] for c in cells)
+    collisions = round(sum(c["collision"]["mean"] * c["collision"]["n"] for c in cells))
+    speeds = [(c["mean_speed"]["mean"], c["mean_speed"]["n"]) for c in cells]
+    speed = sum(m * n for m, n in speeds) / sum(n for _, n in speeds)
+    ppo = rows[1]
+    assert ppo[2] == str(episodes) and ppo[4] == f"{collisions}/{episodes}" and ppo[7] == f"{speed:.2f}"
+    assert rows[2][5] == rows[2][6] == "-"  # stock traffic: no fault, no monitor
+    with pytest.raises(SystemExit):
+        script.main(["default", "--markdown", str(out)])

@@ -1,0 +1,101 @@
+"""Learned against planned driving, one table over several suites (the README's comparison).
+
+Per suite and agent, pooled over the suite's scenarios from the run's ``summary.json``
+(written by ``gridmpc-bench``): episodes, collisions and those at fault, episodes the
+safety monitor flagged, mean speed, RMS jerk, the share of steps the shield took over
+(``shield:<agent>``), and the planner time per step. Counts are summed; the other figures
+are means over the episodes (each scenario's mean weighted by its episodes). A figure a
+suite cannot give (highway-env's traffic has no monitor and no fault) is "-".
+
+Usage: ``python scripts/rl_comparison.py default=docs/results/runs/default
+stock=docs/results/runs/stock [--agents ppo,shield:ppo,...] --markdown FILE.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from agents.atomic import write_text_atomic
+
+MEANS = ("mean_speed", "rms_jerk", "intervention_rate", "planner_ms_p50")
+COUNTS = ("collision", "collision_at_fault", "flagged")
+
+
+def pooled(summary: dict[str, Any], agent: str) -> dict[str, Any] | None:
+    """One agent's figures over every scenario of a run (None if it did not run there)."""
+    cells = [cell for key, cell in summary.items() if key.rpartition("/")[2] == agent]
+    if not cells:
+        return None
+    out: dict[str, Any] = {"episodes": sum(c["episodes"] for c in cells), "errors": sum(c["errors"] for c in cells)}
+    for metric in COUNTS:
+        parts = [c[metric] for c in cells if c[metric]["n"]]
+        out[metric] = (round(sum(p["mean"] * p["n"] for p in parts)), sum(p["n"] for p in parts)) if parts else None
+    for metric in MEANS:
+        parts = [c[metric] for c in cells if c[metric]["n"] and math.isfinite(c[metric]["mean"])]
+        n = sum(p["n"] for p in parts)
+        out[metric] = sum(p["mean"] * p["n"] for p in parts) / n if n else None
+    return out
+
+
+def _count(value: tuple[int, int] | None) -> str:
+    return "-" if value is None else f"{value[0]}/{value[1]}"
+
+
+def _mean(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
+    lines = ["| suite | agent | episodes | errors | collisions | at fault | flagged | mean speed [m/s] | "
+             "RMS jerk [m/s^3] | shield took over [%] | ms / step (p50) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for suite, summary in runs.items():
+        first = True
+        for agent in agents:
+            figures = pooled(summary, agent)
+            if figures is None:
+                continue
+            share = figures["intervention_rate"]
+            lines.append(
+                f"| {suite if first else ''} | {agent} | {figures['episodes']} | {figures['errors']} | "
+                f"{_count(figures['collision'])} | {_count(figures['collision_at_fault'])} | "
+                f"{_count(figures['flagged'])} | {_mean(figures['mean_speed'], 2)} | {_mean(figures['rms_jerk'], 2)} | "
+                f"{'-' if share is None else f'{100 * share:.1f}'} | {_mean(figures['planner_ms_p50'], 2)} |"
+            )
+            first = False
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", nargs="+", help="SUITE=RUN_DIR (a folder with summary.json), in table order")
+    parser.add_argument("--agents", help="comma-separated, in table order (default: every agent of the runs)")
+    parser.add_argument("--markdown", type=Path, required=True)
+    args = parser.parse_args(argv)
+    runs: dict[str, dict[str, Any]] = {}
+    for spec in args.runs:
+        suite, sep, folder = spec.partition("=")
+        path = Path(folder) / "summary.json"
+        if not sep or not suite:
+            parser.error(f"'{spec}': expected SUITE=RUN_DIR")
+        if not path.is_file():
+            parser.error(f"'{spec}': no summary.json in {folder}")
+        runs[suite] = json.loads(path.read_text())
+    agents = (
+        args.agents.split(",")
+        if args.agents
+        else list(dict.fromkeys(key.rpartition("/")[2] for summary in runs.values() for key in summary))
+    )
+    text = table(runs, agents)
+    write_text_atomic(args.markdown, text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
