@@ -67,12 +67,17 @@ class ShieldWrapper(gym.Wrapper):
 
     def __init__(self, env: gym.Env, settings: PlannerSettings | None = None) -> None:
         super().__init__(env)
+        self.settings = settings
         self.guard = _guard(env, settings)
         self._obs: dict[str, np.ndarray] | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        from gridmpc_env.env import unwrap
+
         obs, info = self.env.reset(seed=seed, options=options)
-        self.guard.reset(seed)
+        if unwrap(self.env) is not self.guard.env:  # a FamilyMixture built this episode's env anew
+            self.guard = _guard(self.env, self.settings)
+        self.guard.reset(seed if seed is not None else info.get("mixture", {}).get("seed"))
         self._obs = obs
         return obs, info
 

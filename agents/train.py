@@ -97,20 +97,27 @@ class UserError(ValueError):
     """Bad input: one line, exit code 2, no traceback."""
 
 
-def make_env(scenario: str, observation: str = "road", ego_model: str = "point_mass") -> gym.Env:
+def make_env(scenario: str, observation: str = "road", ego_model: str = "point_mass", shield: bool = False) -> gym.Env:
     """The scenario's env behind the RL observation ``observation`` (``wrappers.OBSERVATIONS``).
     A comma-separated list of families (``family:safety,family:cut_in,...``) is their
     mixture at ``ego_model`` (:class:`gridmpc_env.mixture.FamilyMixture`), which needs the
     ``road`` observation: its lanes change from episode to episode; ``mixture`` is
-    :data:`gridmpc_env.mixture.TRAINING_MIXTURE`."""
+    :data:`gridmpc_env.mixture.TRAINING_MIXTURE`. ``shield``: the FMPC between the policy
+    and the env (:class:`agents.shield.ShieldWrapper`), the shield in the training loop."""
     if scenario == MIXTURE_ALIAS:
         scenario = ",".join(TRAINING_MIXTURE)
     lean = TRAINING_ENV if observation == "road" else {}  # what the road observation does not read
     if is_family(scenario.split(",")[0]):
         if observation != "road":
             raise ValueError(f"a mixture of families needs --observation road (its roads vary), got '{observation}'")
-        return rl_observation(FamilyMixture(scenario.split(","), ego_model, config=lean), observation)
-    return rl_observation(gridmpc_env.make_env(scenario, None if is_stock(scenario) else lean), observation)
+        env: gym.Env = FamilyMixture(scenario.split(","), ego_model, config=lean)
+    else:
+        env = gridmpc_env.make_env(scenario, None if is_stock(scenario) else lean)
+    if shield:
+        from agents.shield import ShieldWrapper
+
+        env = ShieldWrapper(env)
+    return rl_observation(env, observation)
 
 
 def evaluate(model: Any, env: gym.Env, episodes: int) -> dict[str, float]:
@@ -225,9 +232,10 @@ def train(
     algo: str, scenario: str, timesteps: int, seed: int, out: Path, eval_freq: int = 50_000, eval_episodes: int = 10,
     threads: int = 1, progress: bool = False, command: str = "", observation: str = "road",
     ego_model: str = "point_mass", overrides: dict[str, Any] | None = None, resume: bool = False,
-    base_hyperparameters: dict[str, Any] | None = None,
+    base_hyperparameters: dict[str, Any] | None = None, shield: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
-    """Train, keep the best evaluated checkpoint at ``out`` and write its manifest and curve.
+    """Train, keep the best evaluated checkpoint at ``out`` and write its manifest and curve
+    (``shield``: with the FMPC shield in the loop, in training and evaluation).
 
     At every evaluation the latest model (and an off-policy algorithm's replay buffer) and the history so far
     go to :func:`state_dir`; ``resume`` continues from there. A resumed training is not
@@ -239,13 +247,18 @@ def train(
     torch.set_num_threads(threads)
     params = hyperparameters(algo, overrides, base_hyperparameters)
     n_envs = params["n_envs"]
-    kwargs = {"scenario": scenario, "observation": observation, "ego_model": ego_model}
+    kwargs: dict[str, Any] = {
+        "scenario": scenario,
+        "observation": observation,
+        "ego_model": ego_model,
+        "shield": shield,
+    }
     # the training envs' first episodes too stay apart from every evaluation seed
     vec_env = make_vec_env(make_env, n_envs=n_envs, seed=TRAINING_SEEDS + 1000 * seed, env_kwargs=kwargs)
     eval_env = make_env(**kwargs)
     cls = algorithm_class(algo)
     settings = {"algo": algo, "scenario": scenario, "seed": seed, "observation": observation, "ego_model": ego_model,
-                "hyperparameters": params}  # fmt: skip
+                "hyperparameters": params, "shield": shield}  # fmt: skip
     state = state_dir(out)
     saved = _restore(cls, state, vec_env, settings) if resume else None
     if saved is None:
@@ -324,6 +337,7 @@ def train(
             "history": history,
         },
         "observation_kind": observation,
+        "shield": shield,
         "interface": interface(eval_env, observation),
         "interface_digest": interface_digest(eval_env, observation),
         "action_bounds": action_bounds(eval_env),
@@ -371,6 +385,10 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="start from the hyperparameters a model's manifest records (NAME.json; "
                         "retrains that model as it was), --set applies on top (default: agents/train.py "
                         "HYPERPARAMETERS)")  # fmt: skip
+    parser.add_argument("--shield", action="store_true",
+                        help="train with the FMPC shield in the loop (agents.shield.ShieldWrapper): an action is "
+                        "applied only where the FMPC certifies a failsafe, else the failsafe; run the model as "
+                        "shield:sb3:<zip> (default: no shield)")  # fmt: skip
     parser.add_argument("--resume", action="store_true",
                         help="continue the unfinished training at --out from its last evaluation "
                         "(NAME.state/, written at every evaluation) (default: start afresh)")  # fmt: skip
@@ -451,7 +469,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.algo, args.scenario, args.timesteps, args.seed, out, args.eval_freq, args.eval_episodes, args.threads,
             progress=True, command=command, observation=args.observation, ego_model=args.ego_model,
             overrides=args.overrides, resume=args.resume,
-            base_hyperparameters=args.base_hyperparameters,
+            base_hyperparameters=args.base_hyperparameters, shield=args.shield,
         )  # fmt: skip
     except UserError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -64,3 +65,36 @@ def test_the_runner_reports_the_intervention_rate(tmp_path: Path) -> None:
     assert 0.0 <= float(rows["shield:idm"]["intervention_rate"]) <= 1.0 and rows["idm"]["intervention_rate"] == "nan"
     env = gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")
     assert make_agent("shield:ppo", env).inner.name.startswith("ppo:")
+
+
+def test_the_wrapper_follows_a_mixture_from_episode_to_episode() -> None:
+    """A FamilyMixture builds each episode's env anew: the shield guards the one driven now."""
+    from gridmpc_env.env import unwrap
+    from gridmpc_env.mixture import FamilyMixture
+
+    env = ShieldWrapper(FamilyMixture(["family:cut_in", "family:jam_tail"]))
+    lanes = set()
+    for seed in range(4):
+        env.reset(seed=seed)
+        assert env.guard.env is unwrap(env)
+        lanes.add(unwrap(env).config.road.lanes)
+        _, _, _, _, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+        assert set(info["shield"]) == {"applied", "intervened", "invariant_holds"}
+    assert len(lanes) > 1  # the draws really changed the road
+
+
+def test_a_policy_trains_with_the_shield_in_the_loop(tmp_path: Path) -> None:
+    """gridmpc-train --shield on the mixture: the shield sits between the policy and every
+    training and evaluation env, and the manifest says so (its command retrains it)."""
+    pytest.importorskip("stable_baselines3", reason="the 'rl' extra is not installed")
+    from agents import train
+
+    out = tmp_path / "shielded.zip"
+    argv = ["--algo", "ppo", "--scenario", "mixture", "--timesteps", "64", "--eval-freq", "64", "--eval-episodes",
+            "1", "--out", str(out), "--shield", "--set", "n_envs=2", "--set", "n_steps=32", "--set", "batch_size=32",
+            "--set", "n_epochs=2"]  # fmt: skip
+    assert train.main(argv) == 0
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    assert manifest["shield"] is True and "--shield" in manifest["command"]
+    env = train.make_env("mixture", shield=True)
+    assert isinstance(env.env, ShieldWrapper)
