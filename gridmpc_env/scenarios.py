@@ -20,14 +20,13 @@ from gridmpc_env.road import RoadGeometry
 def config_dir(kind: str) -> Path:
     """Folder of the shipped YAML configs of ``kind`` (scenarios, agents, benchmarks).
 
-    ``configs/`` is installed as the package ``gridmpc_env.configs`` (see pyproject), so
-    this works from an editable and from a regular install alike; when the package is
-    imported straight from a source checkout, the checkout's ``configs/`` is used.
+    The configs of the checkout this package is imported from, where there is one (an
+    editable install, or a second checkout such as a git worktree put first on the path:
+    its own configs, not the installed one's); else the installed package
+    ``gridmpc_env.configs`` (``configs/`` under that name, see pyproject).
     """
-    try:
-        root = Path(str(resources.files("gridmpc_env.configs")))
-    except ModuleNotFoundError:
-        root = Path(__file__).resolve().parent.parent / "configs"
+    checkout = Path(__file__).resolve().parent.parent / "configs"
+    root = checkout if (checkout / "agents").is_dir() else Path(str(resources.files("gridmpc_env.configs")))
     folder = root / kind
     if not folder.is_dir():
         raise FileNotFoundError(f"config folder '{kind}' not found under {root}; is gridmpc installed?")

@@ -23,7 +23,6 @@ solver:
   eps_rel: 1.0e-5
   max_iter: 4000
   polish: true
-  infeasibility_certificate: false  # FMPC QPs proven infeasible without OSQP (agents/infeasibility.py)
   constraint_tolerance: 1.0e-3   # [m], [m/s]
   sqp_iterations: 3
 terminal_brake: null      # terminal control law's largest deceleration [m/s^2]; null: the EV's own (ego.accel[0])

@@ -131,3 +131,20 @@ def test_a_yaml_file_is_parsed_once_per_version_and_every_reader_gets_its_own_co
     path.write_text("road: {lanes: 4, curvature: 0.001}\n")
     os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 1_000_000))
     assert read_yaml(path) == {"road": {"lanes": 4, "curvature": 0.001}}  # a new version is read anew
+
+
+def test_a_second_checkout_reads_its_own_configs(tmp_path) -> None:
+    """A git worktree put first on the path (``bench_planner --baseline``) must read its own
+    configs, not the installed checkout's, or an old revision reads new keys."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    shutil.copytree(root / "gridmpc_env", tmp_path / "gridmpc_env", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(root / "configs", tmp_path / "configs")
+    code = "from gridmpc_env.scenarios import config_dir; print(config_dir('agents'))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True,
+                         env={"PATH": "", "PYTHONPATH": str(tmp_path)})  # fmt: skip
+    assert Path(out.stdout.strip()) == tmp_path / "configs" / "agents"
