@@ -152,9 +152,9 @@ class GridMPC:
         if isinstance(model, PointMassModel) and terminal is not None and self.settings.infeasibility_certificate:
             # FMPCs only: an SMPC is seldom infeasible (5 of 394 QPs with 8 TVs), an FMPC's
             # re-tries often are, and there the certificate pays for its ~20 us.
-            rows_now = np.zeros((0, 2)) if terminal_rows is None else terminal_rows
+            assert terminal_rows is not None  # an FMPC always has its terminal set's rows
             code, k = point_mass_certificate(x0, model.a, model.b, bounds_x[0], bounds_x[1], bounds_u[0],
-                                             bounds_u[1], regions.a, region_b, rows_now,
+                                             bounds_u[1], regions.a, region_b, terminal_rows,
                                              2.0 * self.settings.constraint_tolerance, REGION_MARGIN)  # fmt: skip
             if code:
                 return self._fail(f"certified infeasible: {REASONS[code].format(step=k + 1)}", start, 0)
