@@ -52,6 +52,7 @@ RESULTS_COLUMNS: tuple[Column, ...] = (
     ("min gap [m]", "min_gap", "estimate"),
     ("RMS jerk [m/s^3]", "rms_jerk", "estimate"),
     ("failsafe steps [%]", "failsafe_rate", "share"),
+    ("shield took over [%]", "intervention_rate", "share"),
     ("emergency steps [%]", "emergency_rate", "share"),
     ("ms / step (p50)", "planner_ms_p50", "median"),
 )

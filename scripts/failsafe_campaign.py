@@ -164,6 +164,21 @@ def _kinds_table(kinds: dict[str, dict[str, Any]]) -> list[str]:
     return lines
 
 
+def _grouped(lines: Sequence[str]) -> list[str]:
+    """The collision lines ("<scenario> seed <n> (...): ...") under one heading per scenario,
+    in the order of the run, so that some thousand lines stay readable."""
+    groups: dict[str, list[str]] = {}
+    for line in lines:
+        scenario, _, rest = line.partition(" seed ")
+        groups.setdefault(scenario, []).append(f"seed {rest}")
+    out: list[str] = []
+    for scenario, members in groups.items():
+        family, behaviour, bounds = group_key(f"family:{scenario}")
+        out += [f"### {family}, {behaviour} TVs, {bounds} bounds: {len(members)}", "",
+                *[f"- {m}" for m in members], ""]  # fmt: skip
+    return out
+
+
 def markdown(data: dict[str, Any]) -> str:
     """``failsafe.md`` from :func:`report_data` (the committed ``failsafe.json`` gives the committed page)."""
     figures, wall = data["figures"], data["wall"]
@@ -189,8 +204,8 @@ def markdown(data: dict[str, Any]) -> str:
     out += [f"**Errored episodes: {len(data['errors'])}.**", *[f"- {line}" for line in data["errors"]], ""]
     out += ["## SMPC + FMPC collisions by kind and by what the EV applied most in the last 2 s", "",
             *_kinds_table(data.get("collision_kinds", {})), ""]  # fmt: skip
-    out += [f"**SMPC + FMPC collisions: {len(data['collisions'])}** (each with its cause):", ""]
-    out += [f"- {line}" for line in data["collisions"]]
+    out += [f"**SMPC + FMPC collisions: {len(data['collisions'])}** (each with its cause, per scenario):", ""]
+    out += _grouped(data["collisions"])
     out += [
         "",
         f"**SMPC + FMPC episodes with a monitor violation or an at-fault collision: {len(data['causes'])}**",

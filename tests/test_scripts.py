@@ -231,6 +231,39 @@ def test_the_failsafe_report_counts_collisions_by_kind_and_by_what_the_ev_applie
     assert table[2] == "| dense | responsible | thesis | 3 | 1 | 2 | 1 | 1 | 1 | 1 |"
 
 
+def test_the_failsafe_report_lists_each_collision_under_its_scenario() -> None:
+    campaign = _script("failsafe_campaign")
+    dense = "dense:tv_bounds=thesis:tv_behaviour=responsible"
+    mixed = "mixed:tv_bounds=realistic:tv_behaviour=non_reactive"
+    lines = [f"{dense} seed 4001 (point_mass): from_behind, x", f"{mixed} seed 4002 (bicycle): side, y",
+             f"{dense} seed 4007 (bicycle): from_behind, z"]  # fmt: skip
+    assert campaign._grouped(lines) == [
+        "### dense, responsible TVs, thesis bounds: 2", "",
+        "- seed 4001 (point_mass): from_behind, x", "- seed 4007 (bicycle): from_behind, z", "",
+        "### mixed, non_reactive TVs, realistic bounds: 1", "", "- seed 4002 (bicycle): side, y", "",
+    ]  # fmt: skip
+
+
+COMMITTED_FAILSAFE = ROOT / "docs" / "results" / "runs" / "failsafe"
+
+
+@pytest.mark.skipif(not (COMMITTED_FAILSAFE / "episodes.csv.gz").is_file(), reason="the campaign is not committed yet")
+def test_the_committed_failsafe_report_is_what_its_committed_episodes_make(tmp_path: Path) -> None:
+    """docs/failsafe_campaign.md and the README quote failsafe.md and failsafe_summary.md:
+    both, and failsafe.json, are redrawn here from the committed episodes alone."""
+    import gzip
+    import shutil
+
+    campaign = _script("failsafe_campaign")
+    with gzip.open(COMMITTED_FAILSAFE / "episodes.csv.gz", "rb") as src, (tmp_path / "episodes.csv").open("wb") as dst:
+        shutil.copyfileobj(src, dst)
+    committed = json.loads((COMMITTED_FAILSAFE / "failsafe.json").read_text())
+    text = campaign.write_report(tmp_path, committed["wall"])
+    assert text == (COMMITTED_FAILSAFE / "failsafe.md").read_text()
+    for name in ("failsafe_summary.md", "failsafe.json"):  # JSON as text: its NaN
+        assert (tmp_path / name).read_text() == (COMMITTED_FAILSAFE / name).read_text(), name
+
+
 def test_executor_throughput_times_both_executors_on_the_same_episodes(tmp_path: Path) -> None:
     pytest.importorskip("ray", reason="the 'ray' extra is not installed (pip install 'gridmpc[ray]')")
     throughput = _script("executor_throughput")
