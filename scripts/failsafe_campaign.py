@@ -80,6 +80,39 @@ def summary(figures: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def price(figures: dict[str, Any]) -> str:
+    """What the realistic TV bounds cost against the thesis' on the same seeds: per family and
+    TV behaviour, SMPC + FMPC's mean speed, failsafe rate and emergency steps under both, and
+    IDM / MOBIL's mean speed (the traffic itself changes with the bounds only through the TVs'
+    braking and lane changes)."""
+    pairs: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
+    for scenario, by_agent in figures.items():
+        family, behaviour, bounds = group_key(scenario)
+        pairs.setdefault((family, behaviour), {})[bounds] = by_agent
+    lines = ["| family | TV behaviour | SMPC + FMPC mean speed [m/s]: thesis / realistic (change) | "
+             "failsafe rate: thesis / realistic | emergency steps: thesis / realistic | "
+             "IDM / MOBIL mean speed [m/s]: thesis / realistic |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for (family, behaviour), by_bounds in pairs.items():
+        if not {"thesis", "realistic"} <= set(by_bounds):
+            continue
+        pair = (by_bounds["thesis"], by_bounds["realistic"])
+        thesis, realistic = _both(pair, "smpc_fmpc", "mean_speed")
+        change = "-" if not math.isfinite(realistic - thesis) else f"{realistic - thesis:+.1f}"
+        speed = f"{_fixed(thesis, 1)} / {_fixed(realistic, 1)} ({change})"
+        columns = (("smpc_fmpc", "failsafe_rate", 3), ("smpc_fmpc", "emergency_steps", 0), ("idm", "mean_speed", 1))
+        rate, emergency, idm = (" / ".join(_fixed(v, n) for v in _both(pair, agent, key)) for agent, key, n in columns)
+        lines.append(f"| {family} | {behaviour} | {speed} | {rate} | {emergency} | {idm} |")
+    return "\n".join(lines)
+
+
+def _fixed(value: float, digits: int) -> str:
+    return "-" if not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def _both(pair: Sequence[dict[str, Any]], agent: str, key: str) -> list[float]:
+    return [float(b[agent][key]) if agent in b else math.nan for b in pair]
+
+
 def totals(figures: dict[str, Any], agent: str = "smpc_fmpc") -> dict[str, Any]:
     """One agent's figures summed over every family and behaviour, per bound set."""
     out: dict[str, Any] = {}
@@ -200,6 +233,7 @@ def markdown(data: dict[str, Any]) -> str:
                    f"{s['not_at_fault']} | {s['flagged']} ({_pct(s['flagged_upper'])}) | {s['emergency_steps']:.0f} | "
                    f"{s['mean_speed']:.1f} | {s['failsafe_rate']:.3f} |")  # fmt: skip
     out += ["", "## Per family, TV behaviour and bound set", "", summary(figures), "",
+            "## The price of the realistic bounds, on the same seeds", "", price(figures), "",
             "## Every agent", "", "\n".join(lines), ""]  # fmt: skip
     out += [f"**Errored episodes: {len(data['errors'])}.**", *[f"- {line}" for line in data["errors"]], ""]
     out += ["## SMPC + FMPC collisions by kind and by what the EV applied most in the last 2 s", "",

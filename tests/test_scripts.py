@@ -244,6 +244,22 @@ def test_the_failsafe_report_lists_each_collision_under_its_scenario() -> None:
     ]  # fmt: skip
 
 
+def test_the_price_of_the_realistic_bounds_pairs_each_family_and_behaviour() -> None:
+    campaign = _script("failsafe_campaign")
+
+    def figures(speed: float, rate: float, emergency: float, idm: float) -> dict:
+        return {"smpc_fmpc": {"mean_speed": speed, "failsafe_rate": rate, "emergency_steps": emergency},
+                "idm": {"mean_speed": idm}}  # fmt: skip
+
+    table = campaign.price({
+        "family:braking:tv_bounds=thesis:tv_behaviour=responsible": figures(16.94, 0.144, 170.0, 24.0),
+        "family:braking:tv_bounds=realistic:tv_behaviour=responsible": figures(15.01, 0.213, 261.0, 24.1),
+        "family:dense:tv_bounds=thesis:tv_behaviour=responsible": figures(21.7, 0.045, 98.0, 26.3),
+    }).splitlines()  # fmt: skip
+    assert len(table) == 3  # header, rule, braking: dense has no realistic half
+    assert table[2] == "| braking | responsible | 16.9 / 15.0 (-1.9) | 0.144 / 0.213 | 170 / 261 | 24.0 / 24.1 |"
+
+
 COMMITTED_FAILSAFE = ROOT / "docs" / "results" / "runs" / "failsafe"
 
 
