@@ -220,6 +220,8 @@ class BicycleModel:
     def steady_steering(self, s: float, d: float) -> tuple[float, float]:
         """(delta, phi) that follow the lane at (s, d): the course along the lane, phi_dot = 0."""
         kappa = self.kappa if s >= self.curve_start else 0.0
+        if kappa == 0.0:
+            return 0.0, -0.0  # what the trigonometry below gives on a straight road, without its ~4 us
         alpha = float(np.arcsin(np.clip(self.l_r * kappa / (1 - kappa * d), -1, 1)))
         delta = float(np.arctan((self.l_r + self.l_f) / self.l_r * np.tan(alpha)))
         return delta, -alpha

@@ -333,9 +333,11 @@ class Failsafe:
 
     def terminal_law(self, x) -> np.ndarray:
         """Keep the lane and brake to a standstill at ``terminal_brake`` (the safe state)."""
-        speed = float(self.model.speed(x))
-        accel = -min(self.sets.terminal_brake, speed / self.dt)
-        return np.array([accel, self.model.lateral_hold(x, self.lane_centre(float(x[2])))])
+        return np.array([self.terminal_accel(x), self.model.lateral_hold(x, self.lane_centre(float(x[2])))])
+
+    def terminal_accel(self, x) -> float:
+        """The terminal law's braking: ``terminal_brake``, or what stops the EV within the step."""
+        return -min(self.sets.terminal_brake, float(self.model.speed(x)) / self.dt)
 
     def terminal_law_rollout(self, x_start, n: int) -> Trajectory:
         return self.braking_into(x_start, n, None)
@@ -355,9 +357,10 @@ class Failsafe:
         u = np.empty((n, 2))
         x[0] = x_start
         for k in range(n):
-            law = self.terminal_law(x[k])
-            if centre is not None:
-                law[1] = self.model.lateral_seek(x[k], centre)
+            if centre is None:
+                law = self.terminal_law(x[k])
+            else:
+                law = np.array([self.terminal_accel(x[k]), self.model.lateral_seek(x[k], centre)])
             u[k] = np.clip(law, self.model.u_min, self.model.u_max)
             x[k + 1] = self.model.step(x[k], u[k])
         return x, u
