@@ -3,12 +3,13 @@ the realistic TV bounds, each with responsible and with non-reactive TVs; SMPC +
 alone and IDM / MOBIL on the same seeded episodes), reported per family, TV behaviour, bound
 set and agent.
 
-Writes the runner's files plus ``failsafe_summary.md`` (the per-family table the README
-quotes) and ``failsafe.md`` (the tables: episodes, errors, collisions at
-fault and not, with the 95 % Wilson upper bound of the at-fault rate, episodes with monitor
-violations and their Wilson upper bound, emergency steps, mean speed, failsafe rate, RMS
-jerk, smallest body distance; SMPC + FMPC's collisions by kind and by what it applied most
-in the 2 s before; every remaining SMPC + FMPC collision and violation with its cause),
+Writes the runner's files plus ``failsafe_summary.md`` and ``failsafe_totals.md`` (the
+per-family table and SMPC + FMPC's totals per bound set, which the README quotes) and
+``failsafe.md`` (the tables: episodes, errors, collisions at fault and not, with the 95 %
+Wilson upper bound of the at-fault rate, episodes with monitor violations and their Wilson
+upper bound, emergency steps, mean speed, failsafe rate, RMS jerk, smallest body distance;
+the price of the realistic bounds; SMPC + FMPC's collisions by kind and by what it applied
+most in the 2 s before; every remaining SMPC + FMPC collision and violation with its cause),
 ``failsafe.json`` and ``failsafe.png``. ``--report`` redraws them from a run.
 
 Usage: ``python scripts/failsafe_campaign.py [--episodes 1000] [--workers 2] [--resume] --out results/failsafe``
@@ -212,6 +213,18 @@ def _grouped(lines: Sequence[str]) -> list[str]:
     return out
 
 
+def totals_table(totals_by_bounds: dict[str, Any]) -> str:
+    """SMPC + FMPC's :func:`totals` as a table (``failsafe_totals.md``, which the README quotes)."""
+    lines = ["| TV bounds | episodes | errors | at fault (95 % upper) | not at fault | flagged (95 % upper) | "
+             "emergency steps | mean speed [m/s] | failsafe rate |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for bounds, s in totals_by_bounds.items():
+        lines.append(f"| {bounds} | {s['episodes']} | {s['errors']} | {s['at_fault']} ({_pct(s['at_fault_upper'])}) | "
+                     f"{s['not_at_fault']} | {s['flagged']} ({_pct(s['flagged_upper'])}) | "
+                     f"{s['emergency_steps']:.0f} | {s['mean_speed']:.1f} | {s['failsafe_rate']:.3f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
 def markdown(data: dict[str, Any]) -> str:
     """``failsafe.md`` from :func:`report_data` (the committed ``failsafe.json`` gives the committed page)."""
     figures, wall = data["figures"], data["wall"]
@@ -225,13 +238,7 @@ def markdown(data: dict[str, Any]) -> str:
     out = ["# The failsafe campaign", "",
            f"Seeds {data['seeds']}. Collisions count episodes (an episode ends at its first); flagged: episodes "
            "with a safety-monitor violation; the brackets give the 95 % Wilson upper bound of the rate.", "",
-           "## SMPC + FMPC, summed per TV bound set", "",
-           "| TV bounds | episodes | errors | at fault (95 % upper) | not at fault | flagged (95 % upper) | "
-           "emergency steps | mean speed [m/s] | failsafe rate |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    for bounds, s in data["totals"].items():
-        out.append(f"| {bounds} | {s['episodes']} | {s['errors']} | {s['at_fault']} ({_pct(s['at_fault_upper'])}) | "
-                   f"{s['not_at_fault']} | {s['flagged']} ({_pct(s['flagged_upper'])}) | {s['emergency_steps']:.0f} | "
-                   f"{s['mean_speed']:.1f} | {s['failsafe_rate']:.3f} |")  # fmt: skip
+           "## SMPC + FMPC, summed per TV bound set", "", totals_table(data["totals"])]  # fmt: skip
     out += ["", "## Per family, TV behaviour and bound set", "", summary(figures), "",
             "## The price of the realistic bounds, on the same seeds", "", price(figures), "",
             "## Every agent", "", "\n".join(lines), ""]  # fmt: skip
@@ -305,6 +312,7 @@ def write_report(out: Path, wall: dict[str, Any], suite: str = "failsafe") -> st
     text = markdown(data)
     write_text_atomic(out / "failsafe.md", text)
     write_text_atomic(out / "failsafe_summary.md", summary(figures) + "\n")  # the README quotes it
+    write_text_atomic(out / "failsafe_totals.md", totals_table(data["totals"]) + "\n")  # and this
     write_text_atomic(out / "failsafe.json", json.dumps(data, indent=2, allow_nan=True))
     plot(figures, out / "failsafe.png")
     return text

@@ -208,6 +208,7 @@ def test_the_failsafe_report_is_what_its_json_makes(tmp_path: Path) -> None:
     data = json.loads((tmp_path / "failsafe.json").read_text())
     assert campaign.markdown(data) == text == (tmp_path / "failsafe.md").read_text()
     assert (tmp_path / "failsafe_summary.md").read_text() == campaign.summary(data["figures"]) + "\n"
+    assert (tmp_path / "failsafe_totals.md").read_text() == campaign.totals_table(data["totals"]) + "\n"
     assert "| cut_in | responsible | thesis | IDM / MOBIL | 2 | 0 |" in text and "Seeds 4000-4001." in text
     assert "## SMPC + FMPC collisions by kind" in text  # none here: SMPC + FMPC did not run
 
@@ -276,7 +277,7 @@ def test_the_committed_failsafe_report_is_what_its_committed_episodes_make(tmp_p
     committed = json.loads((COMMITTED_FAILSAFE / "failsafe.json").read_text())
     text = campaign.write_report(tmp_path, committed["wall"])
     assert text == (COMMITTED_FAILSAFE / "failsafe.md").read_text()
-    for name in ("failsafe_summary.md", "failsafe.json"):  # JSON as text: its NaN
+    for name in ("failsafe_summary.md", "failsafe_totals.md", "failsafe.json"):  # JSON as text: its NaN
         assert (tmp_path / name).read_text() == (COMMITTED_FAILSAFE / name).read_text(), name
 
 
