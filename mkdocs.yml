@@ -28,6 +28,7 @@ nav:
   - Benchmark: benchmark.md
   - Safety:
       - Safety: safety.md
+      - The failsafe campaign (seeds 4000-4999): failsafe_campaign.md
       - How the failsafe got here: safety_history.md
   - RL baselines: rl.md
   - Results:
