@@ -47,11 +47,12 @@ class SolverSettings:
     """Iteration limit; reaching it counts as infeasible [-]."""
     polish: bool = True
     """Polish the solution (accurate active constraints)."""
-    infeasibility_certificate: bool = False
-    """Refuse a point-mass QP without OSQP when plane geometry proves it infeasible
+    infeasibility_certificate: bool = True
+    """Refuse a point-mass FMPC's QP without OSQP when plane geometry proves it infeasible
     (:mod:`agents.infeasibility`): the same verdict in microseconds instead of hundreds of
     OSQP iterations. The solves after it start from another OSQP iterate, so a few later
-    solutions that end at the verification's tolerance come out the other way."""
+    solutions that end at the verification's tolerance come out the other way (off: the
+    decisions of the failsafe campaign's planner, ``c368504``)."""
     constraint_tolerance: float = 1e-3
     """A solution is accepted only if its simulated trajectory violates no constraint by
     more than this [m, m/s] (a solver status alone is not trusted)."""

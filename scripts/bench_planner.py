@@ -119,24 +119,26 @@ def serve() -> None:
 
 def measure(revisions: dict[str, Revision], model: str, seeds: int, repeats: int, counts: Sequence[int]) -> dict:
     """Best-of-``repeats`` step times of every (TV count, seed) episode of one EV model, per
-    revision; the revisions take turns run by run, so load on the machine hits them alike."""
+    revision. Each round drives every episode once, and within it the revisions take turns
+    episode by episode, so a slow spell of the machine hits every TV count and revision alike
+    (run count after count, a spell during the 1-TV episodes moved the 8-TV ratio by 0.5)."""
     for revision in revisions.values():
         revision.drive(model, 1, 10_000)  # warm-up: imports, caches, compiled kernels
+    keys = [(count, seed) for count in counts for seed in range(seeds)]
+    runs: dict[tuple[int, int], dict[str, list]] = {key: {name: [] for name in revisions} for key in keys}
+    for _ in range(repeats):
+        for count, seed in keys:
+            for name, revision in revisions.items():
+                runs[count, seed][name].append(revision.drive(model, count, seed))
     episodes: dict[str, list] = {name: [] for name in revisions}
-    for count in counts:
-        for seed in range(seeds):
-            runs: dict[str, list] = {name: [] for name in revisions}
-            for _ in range(repeats):
-                for name, revision in revisions.items():
-                    runs[name].append(revision.drive(model, count, seed))
-            for name, done in runs.items():
-                if any(run["action"] != done[0]["action"] for run in done[1:]):
-                    raise RuntimeError(f"{name}: {model}, {count} TVs, seed {seed}: repeats drove different actions")
-                best = {
-                    key: np.min([run[key] for run in done], axis=0).tolist() for key in ("wall_ms", "cpu_ms", "grid_ms")
-                }
-                episodes[name].append({"count": count, "seed": seed, **best, "in_range": done[0]["in_range"],
-                                       "action": done[0]["action"], "feasible": done[0]["feasible"]})  # fmt: skip
+    for (count, seed), by_name in runs.items():
+        for name, done in by_name.items():
+            if any(run["action"] != done[0]["action"] for run in done[1:]):
+                raise RuntimeError(f"{name}: {model}, {count} TVs, seed {seed}: repeats drove different actions")
+            timed = ("wall_ms", "cpu_ms", "grid_ms")
+            best = {key: np.min([run[key] for run in done], axis=0).tolist() for key in timed}
+            episodes[name].append({"count": count, "seed": seed, **best, "in_range": done[0]["in_range"],
+                                   "action": done[0]["action"], "feasible": done[0]["feasible"]})  # fmt: skip
     return {name: {"model": model, "episodes": eps} for name, eps in episodes.items()}
 
 

@@ -139,14 +139,18 @@ def test_a_lane_change_without_a_failsafe_waits_in_the_lane() -> None:
     change is certified and refused by turns, until the car behind in the EV's own lane is
     too close for any failsafe (an emergency with the body across the line). With the
     lane change waiting (the SMPC re-solved in the EV's lane and certified) the EV follows
-    in its lane."""
+    in its lane. Found and fixed at the failsafe campaign's decisions (no infeasibility
+    certificate: with it OSQP starts later solves elsewhere and the episode takes another
+    path); the planner as it is now drives it without a violation too."""
     from gridmpc_env.families import load_family
 
     family = load_family("dense")
     overrides = family.sample(907214, "non_reactive")
+    as_found = {"solver": {"infeasibility_certificate": False}}
     given_away = episode_metrics(run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides,
-                                             agent_config={"wait_uncertified_lane_change": False}))  # fmt: skip
+                                             agent_config={**as_found, "wait_uncertified_lane_change": False}))  # fmt: skip
     assert given_away["monitor_violations"] > 0 and given_away["emergency_steps"] > 0, "premise"
-    log = run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides)
-    m = episode_metrics(log)
-    assert m["monitor_violations"] == 0 and m["emergency_steps"] == 0 and not log.crashed
+    for config in (as_found, None):
+        log = run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides, agent_config=config)
+        m = episode_metrics(log)
+        assert m["monitor_violations"] == 0 and m["emergency_steps"] == 0 and not log.crashed, config
