@@ -39,6 +39,7 @@ nav:
       - Hard traffic before the failsafe work, causes: hard_traffic_causes.md
       - Safety campaign: safety_campaign.md
       - Safety campaign, unruly TVs: safety_campaign_unruly.md
+      - Development screen, after the campaign: results/dev_screen_913000.md
       - Development screen: results/dev_screen_911000.md
       - Hit from behind, development seeds: results/dev_rear_900200.md
       - Hit from behind, causes: results/rear_end_causes_900200.md
