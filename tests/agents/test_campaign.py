@@ -147,8 +147,9 @@ def test_a_lane_change_without_a_failsafe_waits_in_the_lane() -> None:
     family = load_family("dense")
     overrides = family.sample(907214, "non_reactive")
     as_found = {"solver": {"infeasibility_certificate": False}}
+    no_wait = {**as_found, "wait_uncertified_lane_change": False}
     given_away = episode_metrics(run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides,
-                                             agent_config={**as_found, "wait_uncertified_lane_change": False}))  # fmt: skip
+                                             agent_config=no_wait))  # fmt: skip
     assert given_away["monitor_violations"] > 0 and given_away["emergency_steps"] > 0, "premise"
     for config in (as_found, None):
         log = run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides, agent_config=config)
