@@ -117,6 +117,10 @@ def serve() -> None:
         out.flush()
 
 
+TIMED = ("wall_ms", "cpu_ms", "grid_ms")
+"""The per-step times an episode records; a step keeps each one's best over the repeats."""
+
+
 def measure(revisions: dict[str, Revision], model: str, seeds: int, repeats: int, counts: Sequence[int]) -> dict:
     """Best-of-``repeats`` step times of every (TV count, seed) episode of one EV model, per
     revision. Each round drives every episode once, and within it the revisions take turns
@@ -135,8 +139,7 @@ def measure(revisions: dict[str, Revision], model: str, seeds: int, repeats: int
         for name, done in by_name.items():
             if any(run["action"] != done[0]["action"] for run in done[1:]):
                 raise RuntimeError(f"{name}: {model}, {count} TVs, seed {seed}: repeats drove different actions")
-            timed = ("wall_ms", "cpu_ms", "grid_ms")
-            best = {key: np.min([run[key] for run in done], axis=0).tolist() for key in timed}
+            best = {key: np.min([run[key] for run in done], axis=0).tolist() for key in TIMED}
             episodes[name].append({"count": count, "seed": seed, **best, "in_range": done[0]["in_range"],
                                    "action": done[0]["action"], "feasible": done[0]["feasible"]})  # fmt: skip
     return {name: {"model": model, "episodes": eps} for name, eps in episodes.items()}

@@ -264,10 +264,10 @@ def test_the_price_of_the_realistic_bounds_pairs_each_family_and_behaviour() -> 
 COMMITTED_FAILSAFE = ROOT / "docs" / "results" / "runs" / "failsafe"
 
 
-@pytest.mark.skipif(not (COMMITTED_FAILSAFE / "episodes.csv.gz").is_file(), reason="the campaign is not committed yet")
 def test_the_committed_failsafe_report_is_what_its_committed_episodes_make(tmp_path: Path) -> None:
-    """docs/failsafe_campaign.md and the README quote failsafe.md and failsafe_summary.md:
-    both, and failsafe.json, are redrawn here from the committed episodes alone."""
+    """docs/failsafe_campaign.md and the README quote failsafe.md, failsafe_summary.md and
+    failsafe_totals.md: they, and failsafe.json, are redrawn here from the committed
+    episodes alone (a missing file fails, it does not skip)."""
     import gzip
     import shutil
 
