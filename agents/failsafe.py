@@ -25,6 +25,7 @@ This module never builds grids itself: the planner hands it a :class:`Scene`, wh
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -127,7 +128,9 @@ class Failsafe:
 
     def certify(self, x0, u0, grids: PlannerGrids, scene: Scene) -> tuple[MPCSolution, PlannerGrids]:
         """The FMPC from x_1 = f(x_0, u0) that certifies the SMPC's first input u0, ending
-        ``acceptance_margin`` inside the terminal set (and the grids it was solved on)."""
+        ``acceptance_margin`` inside the terminal set (and the grids it was solved on). Where
+        none avoids every TV's worst case, the in-lane failsafe: the stored one's tail if it
+        still holds in the lane (:meth:`reused_in_lane`), else an in-lane FMPC."""
         x1 = self.model.step(x0, u0)
         guess = self.rollout(x1, 1)
         margin = self.settings.acceptance_margin
@@ -149,10 +152,23 @@ class Failsafe:
             fmpc = self.solve(x1, retry.fmpc_regions, braking, scene.obstacles(retry, 1), s_now, margin)
             grids = grids._replace(fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions)
         if not fmpc.feasible:
-            in_lane = self.solve_in_lane(x1, scene, 1, s_now, margin)
+            in_lane = self.reused_in_lane(x1, scene, s_now, margin) or self.solve_in_lane(x1, scene, 1, s_now, margin)
             if in_lane is not None and in_lane.feasible:
                 fmpc = in_lane
         return fmpc, grids
+
+    def reused_in_lane(self, x1, scene: Scene, s_now: float, margin: float) -> MPCSolution | None:
+        """The stored failsafe after its first input, from x_1 and extended by the terminal
+        law, if it certifies x_1 in the lane (``reuse_in_lane_failsafe``): the shifted
+        sequence of the recursive-feasibility argument (3.6), checked as :meth:`recheck`
+        checks a stored one, ``margin`` inside the terminal set; None if it does not."""
+        if not (self.settings.reuse_in_lane_failsafe and self.settings.responsible_followers) or self.inputs is None:
+            return None
+        start = time.perf_counter()
+        candidate = self.rollout(x1, 1)
+        if not self.holds_in_lane(x1, candidate, scene, 1, s_now, margin):
+            return None
+        return MPCSolution(True, candidate[1], candidate[0], "", (time.perf_counter() - start) * 1e3, 0)
 
     def replan(self, x0, scene: Scene) -> MPCSolution | None:
         """An FMPC from x_0: if feasible, its first input is as safe as the stored failsafe's
@@ -194,13 +210,20 @@ class Failsafe:
         terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))
         if self.fmpc.verify(x0, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == "":
             return True
+        return self.settings.responsible_followers and self.holds_in_lane(x0, (states, inputs), scene, 0)
+
+    def holds_in_lane(self, x_start, trajectory: Trajectory, scene: Scene, offset: int, s_now=None, margin=0.0) -> bool:
+        """Whether ``trajectory`` from x_start (``offset`` steps from now) brings the EV's body
+        into one lane (:meth:`lane_entry`) and avoids the worst-case occupancy of every TV
+        but those beside and behind it once it is inside, ending ``margin`` inside today's
+        terminal set: a stored failsafe the responsible-followers rule accepts."""
+        states, inputs = trajectory
         entry = self.lane_entry(states)
-        if not self.settings.responsible_followers or entry is None:
+        if entry is None:
             return False
-        first, _ = entry
-        grids = scene.grids((states, inputs), 0, self.behind(scene, first))
-        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))  # lane_entry: in the lane
-        return self.fmpc.verify(x0, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == ""
+        grids = scene.grids(trajectory, offset, self.behind(scene, entry[0]))
+        terminal = self.sets.terminal(x_start, states[-1], scene.obstacles(grids, offset), s_now, margin)
+        return self.fmpc.verify(x_start, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == ""
 
     def solve_in_lane(self, x_start, scene: Scene, offset: int, s_now=None, margin=0.0) -> MPCSolution | None:
         """The in-lane failsafe (``responsible_followers``): an FMPC that brings the EV's body

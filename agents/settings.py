@@ -138,6 +138,13 @@ class PlannerSettings:
     run into it (nuPlan never blames an ego hit from behind or from the side while it holds
     its lane; RSS puts it on them). False is the thesis' FMPC, which avoids the worst case of
     every TV, and with a fast car behind or a car beside finds none."""
+    reuse_in_lane_failsafe: bool = True
+    """Before it solves an in-lane FMPC to certify the SMPC's input, try the stored failsafe's
+    tail from x_1 (extended by the terminal law), as the re-check of a stored failsafe
+    accepts it, ``acceptance_margin`` inside the terminal set: the candidate thesis 3.6's
+    recursive feasibility rests on. With many TVs around (a car behind in the lane) the
+    in-lane FMPC certifies nearly every step, and its QP is the largest part of the step;
+    the stored sequence is then not re-optimized (a re-plan still is). False solves it."""
     speed_governor: bool = True
     """Lower the SMPC's speed reference to the fastest cruise whose end the FMPC's terminal set
     accepts (the EV slows in time for a car that may cut in or brake, or for the end of

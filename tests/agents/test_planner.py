@@ -211,6 +211,48 @@ def test_with_a_fast_car_close_behind_the_in_lane_failsafe_keeps_the_ev_certifie
     assert "emergency" not in applied[True] and set(applied[False]) == {"emergency"}
 
 
+@pytest.mark.parametrize("model", ["point_mass", "bicycle"])
+def test_a_stored_in_lane_failsafe_that_still_holds_certifies_the_step_without_a_solve(monkeypatch, model) -> None:
+    """Eight TVs around the EV (``scripts/bench_planner.py``'s traffic), some behind it: no
+    failsafe avoids every worst case, the in-lane one certifies the SMPC's input on most
+    steps. Where the stored one, after its first input, still holds in the lane from x_1
+    (the shifted sequence of thesis 3.6's recursive feasibility), it certifies the step
+    with no in-lane FMPC solved, and it is what is stored. The independent safety monitor
+    accepts every step's fallback either way."""
+    from agents.failsafe import Failsafe
+
+    cfg = {"duration": 3.0, "ego": {"model": model, "s": 60.0, "speed": 27.0}, "observation": {"max_tvs": 8},
+           "traffic": {"count": [8, 8], "s_ahead": [-45.0, 95.0], "speed": [24.0, 28.0], "p_lc": [0.1, 0.4],
+                       "maneuver_start": [2.0, 10.0], "min_gap": 8.0}}  # fmt: skip
+    calls: list[tuple] = []
+    real_reuse, real_solve = Failsafe.reused_in_lane, Failsafe.solve_in_lane
+
+    def reuse(self, x1, *args):
+        stored = None if self.inputs is None else self.inputs.copy()
+        found = real_reuse(self, x1, *args)
+        calls.append(("reuse", stored, found))
+        return found
+
+    monkeypatch.setattr(Failsafe, "reused_in_lane", reuse)
+    monkeypatch.setattr(Failsafe, "solve_in_lane", lambda self, *a: calls.append(("solve",)) or real_solve(self, *a))
+    for reused in (True, False):
+        calls.clear()
+        log = run_episode("random_two_lane", "smpc_fmpc", 0, env_config=cfg,
+                          agent_config={"reuse_in_lane_failsafe": reused})  # fmt: skip
+        assert all(verdict.safe for verdict in log.monitor) and not log.crashed
+        assert all(step["invariant_holds"] for step in log.steps)
+        hits = [c for c in calls if c[0] == "reuse" and c[2] is not None]
+        if not reused:
+            assert not hits and calls.count(("solve",)) >= len(log.steps) // 2
+            continue
+        assert len(hits) >= len(log.steps) // 2
+        for _, stored, found in hits:
+            assert found.feasible and found.iterations == 0
+            n_kept = min(len(stored) - 1, len(found.u))
+            np.testing.assert_array_equal(found.u[:n_kept], stored[1 : 1 + n_kept])  # the shifted sequence
+        assert calls.count(("solve",)) <= len(log.steps) - len(hits)  # none where it was reused
+
+
 def test_the_point_mass_footprint_is_the_envs_turned_body() -> None:
     """The planner bounds the body the env collides: turned along the velocity's course
     (``RoadFrameVehicle.heading_error``), half a metre wider at 5 m/s in a lane change."""
