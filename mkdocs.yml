@@ -39,6 +39,8 @@ nav:
       - Hard traffic before the failsafe work, causes: hard_traffic_causes.md
       - Safety campaign: safety_campaign.md
       - Safety campaign, unruly TVs: safety_campaign_unruly.md
+      - Development screen, in-lane failsafe reused: results/dev_screen_914000.md
+      - Development screen, reused, on seeds 913000: results/dev_screen_913000_reused.md
       - Development screen, after the campaign: results/dev_screen_913000.md
       - Development screen: results/dev_screen_911000.md
       - Hit from behind, development seeds: results/dev_rear_900200.md

@@ -91,6 +91,7 @@ def test_infeasible_fmpc_applies_the_stored_failsafe_input(monkeypatch, planner_
         return sol._replace(feasible=False, reason="test: forced infeasible")
 
     monkeypatch.setattr(agent.fmpc, "solve", infeasible)
+    monkeypatch.setattr(agent.failsafe, "reused_in_lane", lambda *a: None)  # nor does the stored one hold from x_1
     for k in range(3):  # the failsafe is applied in order and shifted
         action, _ = agent.predict(obs)
         assert agent.last_step_info["applied"] == "failsafe"
