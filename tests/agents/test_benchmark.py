@@ -240,12 +240,10 @@ def test_family_scenarios_vary_per_seed_and_are_recorded(tmp_path: Path, capsys)
     assert rows[0]["uncertified_steps"] == "0.0"
     assert benchmark.main(["--scenarios", "family:nosuch", "--agents", "idm", "--out", str(tmp_path)]) == 2
     assert "unknown family 'nosuch'" in capsys.readouterr().err
-    assert benchmark.main(["--scenarios", "family:safety", "--agents", "ppo", "--out", str(tmp_path)]) == 2
-    # the committed slot models fit one observation layout; a family's draws need the road observation
+    stock = "sb3:models/ppo_stock_3lanes.zip"  # a slots model fits one lane count; a family's draws vary
+    assert benchmark.main(["--scenarios", "family:safety", "--agents", stock, "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
-    assert (
-        "agent 'ppo' on scenario 'family:safety' (point_mass EV, 4 lanes)" in err and "lanes: model 2 vs env 4" in err
-    )
+    assert f"agent '{stock}' on scenario 'family:safety'" in err and "ego_model: model 'bicycle'" in err
 
 
 def test_a_hard_family_runs_once_per_tv_behaviour_with_the_safety_columns(tmp_path: Path) -> None:

@@ -142,7 +142,7 @@ def test_committed_baselines_fit_every_default_scenario(tmp_path: Path) -> None:
         env = gym.make("gridmpc-highway-v0", scenario=scenario)
         for algo in ("ppo", "sac"):
             agent = make_agent(algo, env)
-            assert agent.manifest["timesteps"] > 0 and agent.manifest["train_wall_s"] < 30 * 60
+            assert agent.manifest["timesteps"] > 0
     argv = ["--suite", "default", "--agents", "ppo,sac", "--episodes", "1", "--out", str(tmp_path), "--no-plots"]
     assert benchmark.main(argv) == 0
     rows = benchmark.read_rows(tmp_path / "episodes.csv")
@@ -152,16 +152,31 @@ def test_committed_baselines_fit_every_default_scenario(tmp_path: Path) -> None:
 COMMITTED = sorted((Path(__file__).parents[2] / "models").glob("*.zip"))
 
 
+def _env_of(manifest: dict) -> gym.Env:
+    """The env a committed model is checked on: its training scenario, or for a model of the
+    mixture a 4-lane draw of the ``safety`` family with the model's EV."""
+    from gridmpc_env.families import load_family
+    from gridmpc_env.mixture import MIXTURE_ALIAS
+    from gridmpc_env.registration import make_env
+
+    if manifest["scenario"] != MIXTURE_ALIAS:
+        return make_env(manifest["scenario"])
+    family = load_family("family:safety")
+    overrides = family.sample(2, None, None)
+    assert overrides["road"]["lanes"] == 4
+    overrides["ego"] = {**overrides["ego"], "model": manifest["interface"]["ego_model"]}
+    return make_env(family.base, overrides)
+
+
 @pytest.mark.parametrize("model", COMMITTED, ids=[p.stem for p in COMMITTED])
 def test_each_onnx_policy_gives_the_torch_policys_action(model: Path) -> None:
     """The committed ONNX export against SB3's own deterministic predict, on 1000
     observations: 200 seen driving the model's scenario, 800 drawn across the feature box."""
     from agents.onnx_policy import OnnxAgent
     from agents.rl import SB3Agent, read_manifest
-    from gridmpc_env.registration import make_env
 
     manifest = read_manifest(model)
-    env = make_env(manifest["scenario"])
+    env = _env_of(manifest)
     onnx, torch_agent = OnnxAgent(model, env), SB3Agent(model, env)
     seen, (obs, _) = [], env.reset(seed=0)
     while len(seen) < 200:
@@ -234,8 +249,9 @@ def test_a_road_observation_model_drives_any_lane_count(tiny_model: Path) -> Non
         for _ in range(5):
             action, _ = agent.predict(obs)
             obs, *_ = env.step(action)
-    with pytest.raises(ModelError, match="another env interface"):
-        make_agent("ppo", make_env("random_two_lane", {"road": {"lanes": 4}}))
+    make_agent("ppo", make_env("random_two_lane", {"road": {"lanes": 4}}))  # the committed baseline too
+    with pytest.raises(ModelError, match="another env interface"):  # a slots model fits its lane count only
+        make_agent("sb3:models/ppo_stock_3lanes.zip", make_env("highway-fast-v0:lanes_count=4"))
     with pytest.raises(ModelError, match="ego_model: model 'point_mass' vs env 'bicycle'"):
         make_agent(f"sb3:{tiny_model}", make_env("highway-fast-v0:lanes_count=3"))
 

@@ -270,6 +270,7 @@ def test_a_refused_smpc_input_replans_the_failsafe_from_x0(monkeypatch, planner_
         return None if offset == 1 else real_in_lane(x, scene, offset, *args)
 
     monkeypatch.setattr(agent.failsafe, "solve_in_lane", no_in_lane_from_x1)
+    monkeypatch.setattr(agent.failsafe, "reused_in_lane", lambda *a: None)  # nor the stored one's tail
     action, _ = agent.predict(obs)
     info = agent.last_step_info
     assert info["applied"] == "failsafe_replan" and info["invariant_holds"]
