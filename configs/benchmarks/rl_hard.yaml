@@ -1,14 +1,16 @@
 # RL in hard traffic (issue 16): the five hard families with the thesis' TV bounds, each
 # with responsible and with non-reactive TVs; the RL baselines raw and behind the shield
 # (shield:<agent>, the FMPC's certificate) beside SMPC + FMPC, SMPC alone and IDM / MOBIL
-# on the same seeded episodes. Seeds 5000-5099, declared in the README before the run:
+# on the same seeded episodes. Seeds 6000-6099, declared in the README before the run:
 # apart from the failsafe campaign's (4000-4999), development (from 900000), RL
-# validation (from 100000) and RL training (from 10^7).
+# validation (from 100000) and RL training (from 10^7). The first run, on 5000-5099 at
+# 596548c (PPO only), found the shield's unchecked first step (docs/rl.md); those
+# episodes have been looked at, so they are development cases now.
 # Needs the RL baselines on the road observation (scripts/train_baselines.py; until they
 # are committed the runner refuses ppo / sac here, naming the interface).
 # Run: gridmpc-bench --suite rl_hard --out results/rl_hard
 scenarios: [family:cut_in, family:braking, family:jam_tail, family:dense, family:mixed]
 agents: [ppo, sac, shield:ppo, shield:sac, smpc_fmpc, smpc, idm]
 episodes: 100
-seed: 5000
+seed: 6000
 workers: 2
