@@ -225,7 +225,12 @@ class GridMPCAgent:
             info["initial_failsafe"] = self._initial_failsafe(x0, scene)
         x1 = self.model.step(x0, u0)
         grids = scene.grids(self.failsafe.rollout(x1, 1), 1)
-        fmpc, grids = self.failsafe.certify(x0, u0, grids, scene)
+        outside = self._leaves_road(x1)
+        if outside:  # x_1 is the FMPC's start, which no constraint of its bounds: checked here
+            n = self.settings.horizon_fmpc
+            fmpc = MPCSolution(False, np.full((n, 2), np.nan), np.full((n + 1, 4), np.nan), outside, 0.0, 0)
+        else:
+            fmpc, grids = self.failsafe.certify(x0, u0, grids, scene)
         if fmpc.feasible:
             applied, u, certified = "agent", u0, True
             self.failsafe.store(fmpc.u)
@@ -241,6 +246,17 @@ class GridMPCAgent:
         self.last_step_info = info
         self.steps += 1
         return u
+
+    def _leaves_road(self, x1) -> str:
+        """Why the state a proposal leads to is refused before any FMPC ('' if it is not): its
+        body, turned as the model turns it, must stay ``edge_margin`` inside the road. The
+        SMPC's own x_1 is held there by its bounds and regions; another agent's is anywhere
+        its action takes it, and the FMPC from x_1 only bounds the states after it."""
+        _, half_d = self.model.footprint_half(np.asarray(x1, dtype=float)[None], 0.0)
+        d, margin = float(x1[2]), self.settings.edge_margin - self.settings.solver.constraint_tolerance
+        if d - float(half_d[0]) < margin or d + float(half_d[0]) > self.env.geometry.width - margin:
+            return f"proposal: the body leaves the road at x_1 (d = {d:.2f} m)"
+        return ""
 
     def _track_overtakers(self, x0, tvs: np.ndarray) -> None:
         """Remember the TVs seen beside or behind the EV (``Obstacles.overtakers``)."""

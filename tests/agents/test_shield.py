@@ -47,6 +47,45 @@ def test_the_wrapper_shields_a_reckless_policy_in_the_loop() -> None:
         ShieldWrapper(gym.make("gridmpc-highway-v0", scenario="thesis_linear_lk")).step(np.zeros(2))
 
 
+@pytest.mark.parametrize("model", ["point_mass", "bicycle"])
+def test_the_shield_keeps_a_policy_that_steers_for_the_edge_on_the_road(model: str) -> None:
+    """A policy that steers for the right road edge at full lateral input, on an empty road:
+    unshielded it leaves the road; behind the shield it does not, and the shield lets it
+    steer while a failsafe is certified."""
+    config = {"traffic": None, "duration": 8.0, "ego": {"model": model, "d": 1.75}}
+    for shield in (False, True):
+        env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config=config)
+        env = ShieldWrapper(env) if shield else env
+        env.reset(seed=0)
+        done, refused = False, []
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.array([0.3, -1.0], dtype=np.float32))
+            done = terminated or truncated
+            refused.append(shield and info["shield"]["intervened"])
+        assert info["offroad"] != shield
+        if shield:
+            assert not info["crashed"] and any(refused) and not all(refused)
+            assert info["shield"]["invariant_holds"]
+
+
+def test_the_shield_refuses_a_proposal_whose_own_step_leaves_the_road() -> None:
+    """rl_hard's seed 5043 (now a development case): the committed PPO steers the bicycle
+    toward the edge of a curved road. The FMPC from x_1 bounds only the states after x_1, and
+    it certified a failsafe from an x_1 whose turned body was over the edge: the EV left the
+    road behind the shield. The shield checks x_1 itself now: it refuses those proposals,
+    the EV stays on the road, and the monitor finds nothing."""
+    from gridmpc_env.families import load_family, parse_family
+
+    scenario = "family:braking:tv_behaviour=responsible"
+    family, options = load_family(scenario), parse_family(scenario)
+    overrides = family.sample(5043, options.behaviour, options.bounds)
+    assert overrides["ego"]["model"] == "bicycle" and overrides["road"]["curvature"] != 0  # the premise
+    log = run_episode(family.base, "shield:ppo", 5043, env_config=overrides)
+    reasons = [step["fmpc_reason"] for step in log.steps if step["intervened"]]
+    assert any(r.startswith("proposal: the body leaves the road") for r in reasons)
+    assert not log.offroad and not log.crashed and all(v.safe for v in log.monitor)
+
+
 @pytest.mark.parametrize(
     ("name", "message"),
     [("shield:", "takes an agent"), ("shield:smpc_fmpc", "takes an agent"), ("shield:shield:idm", "takes an agent"),
