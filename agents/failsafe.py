@@ -152,20 +152,24 @@ class Failsafe:
             fmpc = self.solve(x1, retry.fmpc_regions, braking, scene.obstacles(retry, 1), s_now, margin)
             grids = grids._replace(fmpc_strips=retry.fmpc_strips, worst=retry.worst, fmpc_regions=retry.fmpc_regions)
         if not fmpc.feasible:
-            in_lane = self.reused_in_lane(x1, scene, s_now, margin) or self.solve_in_lane(x1, scene, 1, s_now, margin)
+            in_lane = self.reused_in_lane(x1, guess, scene, s_now, margin)
+            if in_lane is None:
+                in_lane = self.solve_in_lane(x1, scene, 1, s_now, margin)
             if in_lane is not None and in_lane.feasible:
                 fmpc = in_lane
         return fmpc, grids
 
-    def reused_in_lane(self, x1, scene: Scene, s_now: float, margin: float) -> MPCSolution | None:
-        """The stored failsafe after its first input, from x_1 and extended by the terminal
-        law, if it certifies x_1 in the lane (``reuse_in_lane_failsafe``): the shifted
-        sequence of the recursive-feasibility argument (3.6), checked as :meth:`recheck`
-        checks a stored one, ``margin`` inside the terminal set; None if it does not."""
+    def reused_in_lane(
+        self, x1, candidate: Trajectory, scene: Scene, s_now: float, margin: float
+    ) -> MPCSolution | None:
+        """``candidate``, the stored failsafe after its first input from x_1 and extended by
+        the terminal law (``rollout(x1, 1)``), if it certifies x_1 in the lane
+        (``reuse_in_lane_failsafe``): the shifted sequence of the recursive-feasibility
+        argument (3.6), checked as :meth:`recheck` checks a stored one, ``margin`` inside the
+        terminal set; None if it does not."""
         if not (self.settings.reuse_in_lane_failsafe and self.settings.responsible_followers) or self.inputs is None:
             return None
         start = time.perf_counter()
-        candidate = self.rollout(x1, 1)
         if not self.holds_in_lane(x1, candidate, scene, 1, s_now, margin):
             return None
         return MPCSolution(True, candidate[1], candidate[0], "", (time.perf_counter() - start) * 1e3, 0)

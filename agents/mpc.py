@@ -250,6 +250,10 @@ class GridMPC:
         )  # fmt: skip
         return _VIOLATIONS[kind].format(step=step + 1)
 
+    def refused(self, reason: str) -> MPCSolution:
+        """An infeasible solution without a solve: refused before the MPC runs, for ``reason``."""
+        return self._fail(reason, time.perf_counter(), 0)
+
     def _fail(self, reason: str, start: float, iterations: int, u=None, x=None) -> MPCSolution:
         n = self.n
         u = np.full((n, 2), np.nan) if u is None else u

@@ -225,10 +225,9 @@ class GridMPCAgent:
             info["initial_failsafe"] = self._initial_failsafe(x0, scene)
         x1 = self.model.step(x0, u0)
         grids = scene.grids(self.failsafe.rollout(x1, 1), 1)
-        outside = self._leaves_road(x1)
-        if outside:  # x_1 is the FMPC's start, which no constraint of its bounds: checked here
-            n = self.settings.horizon_fmpc
-            fmpc = MPCSolution(False, np.full((n, 2), np.nan), np.full((n + 1, 4), np.nan), outside, 0.0, 0)
+        outside = self._leaves_road(x1)  # x_1 is the FMPC's start, which none of its constraints bounds
+        if outside:
+            fmpc = self.fmpc.refused(outside)
         else:
             fmpc, grids = self.failsafe.certify(x0, u0, grids, scene)
         if fmpc.feasible:
