@@ -213,7 +213,7 @@ class Failsafe:
         grids = scene.grids((states, inputs), 0)
         terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))
         if self.fmpc.verify(x0, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == "":
-            return True
+            return self.settles(states[-1], terminal)
         return self.settings.responsible_followers and self.holds_in_lane(x0, (states, inputs), scene, 0)
 
     def holds_in_lane(self, x_start, trajectory: Trajectory, scene: Scene, offset: int, s_now=None, margin=0.0) -> bool:
@@ -227,7 +227,25 @@ class Failsafe:
             return False
         grids = scene.grids(trajectory, offset, self.behind(scene, entry[0]))
         terminal = self.sets.terminal(x_start, states[-1], scene.obstacles(grids, offset), s_now, margin)
-        return self.fmpc.verify(x_start, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == ""
+        if self.fmpc.verify(x_start, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) != "":
+            return False
+        return self.settles(states[-1], terminal)
+
+    def settles(self, end, terminal: Terminal) -> bool:
+        """Whether the terminal law, braking from a failsafe's last state to a standstill,
+        keeps d inside the terminal set's band (to ``constraint_tolerance``): the set is
+        invariant under the law only from a state that no longer drifts across the road.
+        The FMPC pins its last state's heading (v_d) to the lane's; a sequence re-checked or
+        reused without a solve is not pinned (its end may still move across the road: a
+        proposal that turned the EV, followed by the stored tail, ends in the band but drifts
+        out of it, and out of its lane, after the horizon)."""
+        low, high = terminal.d_band
+        if not (np.isfinite(low) or np.isfinite(high)):
+            return True  # the thesis' set leaves d free
+        steps = math.ceil(float(self.model.speed(end)) / (self.sets.terminal_brake * self.dt) + 1e-9) + 1
+        tail = self.terminal_law_rollout(end, steps)[0][1:, 2]
+        tol = self.settings.solver.constraint_tolerance
+        return bool(np.all((tail >= low - tol) & (tail <= high + tol)))
 
     def solve_in_lane(self, x_start, scene: Scene, offset: int, s_now=None, margin=0.0) -> MPCSolution | None:
         """The in-lane failsafe (``responsible_followers``): an FMPC that brings the EV's body
@@ -311,10 +329,15 @@ class Failsafe:
         return self.fmpc.verify(x_start, solution.u, None, check, (grids.worst, grids.fmpc_strips)) == ""
 
     def lane_band(self, x) -> tuple[float, float] | None:
-        """The range of d that keeps the EV's body inside the lane it is in, if it is inside now."""
+        """The range of d that keeps the EV's body inside the lane it is in, if it is inside now.
+        Inside means within the band up to the solver's ``constraint_tolerance``, as the
+        verification of the in-lane FMPC, which holds d in this band, accepts it: a failsafe
+        certified at the band's edge must still count as in the lane when it is re-checked a
+        step later (the body's own test, :meth:`lane_entry`, keeps ``LANE_MARGIN``)."""
         centre = self.lane_centre(float(x[2]))
         slack = (self.sets.geometry.lane_width - self.sets.ego_width) / 2 - LANE_SLACK
-        if slack <= 0 or abs(float(x[2]) - centre) > slack:
+        tol = self.settings.solver.constraint_tolerance
+        if slack <= 0 or abs(float(x[2]) - centre) > slack + tol:
             return None
         return centre - slack, centre + slack
 

@@ -87,6 +87,64 @@ def test_the_shield_refuses_a_proposal_whose_own_step_leaves_the_road() -> None:
 
 
 @pytest.mark.parametrize(
+    ("scenario", "seed"),
+    [("family:mixed:tv_behaviour=responsible", 5032), ("family:dense:tv_behaviour=responsible", 5067)],
+)
+def test_a_failsafe_the_shield_certifies_still_holds_a_step_later(scenario: str, seed: int) -> None:
+    """rl_hard's seeds 5032 and 5067 (now development cases): a failsafe certified behind a
+    proposal failed its re-check one step later, no re-plan was found, and the emergency
+    braking that followed was flagged by the monitor. In 5032 the in-lane failsafe ended on
+    its lane band's edge, which the re-check's lane test refused by a rounding
+    (:meth:`Failsafe.lane_band` now allows the solver's tolerance, as its verification
+    does); in 5067 the stored tail, reused behind a proposal that turned the bicycle, ended
+    in the band still drifting across the road, and the terminal law carried it out
+    (:meth:`Failsafe.settles`). Now every step keeps a certified fallback the monitor accepts."""
+    from gridmpc_env.families import load_family, parse_family
+
+    family, options = load_family(scenario), parse_family(scenario)
+    overrides = family.sample(seed, options.behaviour, options.bounds)
+    log = run_episode(family.base, "shield:ppo", seed, env_config=overrides)
+    assert not log.crashed and all(v.safe for v in log.monitor)
+    assert all(step["applied"] != "emergency" for step in log.steps)
+
+
+def _failsafe(scenario: str = "family:dense:tv_behaviour=responsible", seed: int = 5067):
+    from gridmpc_env.families import load_family, parse_family
+    from gridmpc_env.registration import make_env
+
+    family, options = load_family(scenario), parse_family(scenario)
+    env = make_env(family.base, family.sample(seed, options.behaviour, options.bounds))
+    env.reset(seed=seed)
+    return make_agent("smpc_fmpc", env).failsafe
+
+
+def test_the_lane_band_allows_the_solvers_tolerance() -> None:
+    failsafe = _failsafe()
+    low, high = failsafe.lane_band(np.array([0.0, 20.0, 5.25, 0.0]))
+    tol = failsafe.settings.solver.constraint_tolerance
+    assert failsafe.lane_band(np.array([0.0, 20.0, high + tol / 2, 0.0])) == (low, high)
+    assert failsafe.lane_band(np.array([0.0, 20.0, high + 2 * tol, 0.0])) is None
+
+
+def test_a_failsafe_settles_only_if_the_terminal_law_keeps_it_in_the_band() -> None:
+    """The terminal law from an end state in the band: aligned with the lane it stays there;
+    still turned across the road (5067's reused tail: heading -0.056 rad at 27 m/s) it leaves."""
+    from agents.mpc import Terminal
+
+    failsafe = _failsafe()
+    centre = 5.25
+    low, high = failsafe.lane_band(np.array([0.0, 27.0, centre, 0.0]))
+    terminal = Terminal(30.0, np.zeros((0, 2)), -np.inf, 0.0, 0.0, (low, high))
+    aligned = np.array([300.0, 27.0, low + 0.05, 0.0])
+    drifting = np.array([300.0, 27.0, low + 0.08, -0.056])
+    assert failsafe.settles(aligned, terminal)
+    assert not failsafe.settles(drifting, terminal)
+    assert failsafe.settles(drifting, terminal._replace(d_band=(-np.inf, np.inf)))  # the thesis' set: d free
+    tail = failsafe.terminal_law_rollout(drifting, 30)[0]
+    assert tail[:, 2].min() < low  # the premise, by the law itself
+
+
+@pytest.mark.parametrize(
     ("name", "message"),
     [("shield:", "takes an agent"), ("shield:smpc_fmpc", "takes an agent"), ("shield:shield:idm", "takes an agent"),
      ("shield:nosuch", "unknown agent 'nosuch'")],
