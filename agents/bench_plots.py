@@ -10,6 +10,7 @@ import numpy as np
 
 from agents.atomic import atomic_path
 from agents.plot_style import agent_color, agent_label
+from agents.report import split_key
 
 BAR_METRICS = (
     ("collision", "episodes with a collision [%]", 100.0),
@@ -24,7 +25,7 @@ BAR_METRICS = (
 
 def _split(summary: dict[str, Any]) -> tuple[list[str], list[str]]:
     """Scenarios and agents in the run's order."""
-    keys = [key.rsplit("/", 1) for key in summary]
+    keys = [split_key(key, entry) for key, entry in summary.items()]
     return list(dict.fromkeys(k[0] for k in keys)), list(dict.fromkeys(k[1] for k in keys))
 
 

@@ -240,7 +240,12 @@ def summarize(rows: Sequence[dict[str, Any]], order: Sequence[str] = ()) -> dict
     for name in names:
         group = groups[name]
         ok = [r for r in group if r["status"] == "ok"]
-        entry: dict[str, Any] = {"episodes": len(group), "errors": len(group) - len(ok)}
+        entry: dict[str, Any] = {
+            "scenario": group[0]["scenario"],
+            "agent": group[0]["agent"],
+            "episodes": len(group),
+            "errors": len(group) - len(ok),
+        }
         for metric in (*METRICS, *DERIVED_METRICS):
             if metric in DERIVED_METRICS:
                 counts = np.array([number(r, DERIVED_METRICS[metric]) for r in ok], dtype=float)

@@ -113,8 +113,12 @@ def cell(stats: dict[str, Any] | None, kind: str) -> str:
     return estimate(mean, float(stats.get("ci95", math.nan)))
 
 
-def split_key(key: str) -> tuple[str, str]:
-    """'scenario/agent' -> (scenario, agent) (a scenario name may hold '/': a YAML path)."""
+def split_key(key: str, entry: dict[str, Any] | None = None) -> tuple[str, str]:
+    """'scenario/agent' -> (scenario, agent): the names the entry records (both may hold '/':
+    a scenario's YAML path, ``sb3:models/x.zip``); for a summary from before they were
+    recorded, the key split at its last '/'."""
+    if entry is not None and "scenario" in entry and "agent" in entry:
+        return str(entry["scenario"]), str(entry["agent"])
     scenario, agent = key.rsplit("/", 1)
     return scenario, agent
 
@@ -140,9 +144,9 @@ def _table(summary: dict[str, dict[str, Any]], columns: Sequence[Column], agents
            bold: str | None = None) -> str:  # fmt: skip
     lines = ["| scenario | agent | episodes | errors | " + " | ".join(c[0] for c in columns) + " |",
              "|---|---|---|---|" + "---|" * len(columns)]  # fmt: skip
-    scenarios = list(dict.fromkeys(split_key(key)[0] for key in summary))
-    for scenario in scenarios:
-        present = [split_key(key)[1] for key in summary if split_key(key)[0] == scenario]
+    names = [split_key(key, entry) for key, entry in summary.items()]
+    for scenario in dict.fromkeys(s for s, _ in names):
+        present = [a for s, a in names if s == scenario]
         order = [a for a in (agents or present) if a in present]
         for i, agent in enumerate(order):
             entry = summary[f"{scenario}/{agent}"]

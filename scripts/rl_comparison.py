@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.atomic import write_text_atomic
+from agents.report import split_key
 
 MEANS = ("mean_speed", "rms_jerk", "intervention_rate", "planner_ms_p50")
 COUNTS = ("collision", "collision_at_fault", "flagged")
@@ -28,7 +29,7 @@ COUNTS = ("collision", "collision_at_fault", "flagged")
 
 def pooled(summary: dict[str, Any], agent: str) -> dict[str, Any] | None:
     """One agent's figures over every scenario of a run (None if it did not run there)."""
-    cells = [cell for key, cell in summary.items() if key.rpartition("/")[2] == agent]
+    cells = [cell for key, cell in summary.items() if split_key(key, cell)[1] == agent]
     if not cells:
         return None
     out: dict[str, Any] = {"episodes": sum(c["episodes"] for c in cells), "errors": sum(c["errors"] for c in cells)}
@@ -89,7 +90,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     agents = (
         args.agents.split(",")
         if args.agents
-        else list(dict.fromkeys(key.rpartition("/")[2] for summary in runs.values() for key in summary))
+        else list(dict.fromkeys(split_key(k, c)[1] for summary in runs.values() for k, c in summary.items()))
     )
     text = table(runs, agents)
     write_text_atomic(args.markdown, text)

@@ -41,6 +41,19 @@ def test_the_summary_keeps_the_suites_order() -> None:
     assert list(benchmark.summarize(rows)) == sorted(order)
 
 
+def test_names_with_slashes_keep_their_scenario_and_agent() -> None:
+    """A scenario may be a YAML path and an agent ``sb3:models/x.zip``: the tables and plots
+    read the names the summary records, not a split of its key."""
+    from agents.bench_plots import _split
+
+    scenarios, agents = ("configs/scenarios/a.yaml", "highway-v0"), ("sb3:models/x.zip", "shield:sb3:m/y.zip")
+    rows = [{"scenario": s, "agent": a, "status": "ok", "collision": 0.0} for s in scenarios for a in agents]
+    summary = benchmark.summarize(rows)
+    table = report.results_table(summary).splitlines()[2:]
+    assert [line.split(" | ")[1] for line in table] == list(agents) * 2
+    assert _split(summary) == (list(scenarios), list(agents))
+
+
 def test_flagged_counts_the_episodes_with_a_monitor_violation_where_the_monitor_ran() -> None:
     violations = [0.0, 3.0, 1.0, math.nan]  # NaN: no monitor (highway-env's traffic)
     rows = [{"scenario": "s", "agent": "a", "status": "ok", "monitor_violations": v} for v in violations]
