@@ -8,9 +8,11 @@
 # episodes have been looked at, so they are development cases now.
 # Needs the RL baselines on the road observation (scripts/train_baselines.py; until they
 # are committed the runner refuses ppo / sac here, naming the interface).
+# shield:idm: the failsafe behind a rule-based driver too (IDM / MOBIL, which is at fault in
+# a few hard episodes alone).
 # Run: gridmpc-bench --suite rl_hard --out results/rl_hard
 scenarios: [family:cut_in, family:braking, family:jam_tail, family:dense, family:mixed]
-agents: [ppo, sac, shield:ppo, shield:sac, smpc_fmpc, smpc, idm]
+agents: [ppo, sac, shield:ppo, shield:sac, shield:idm, smpc_fmpc, smpc, idm]
 episodes: 100
 seed: 6000
 workers: 2
