@@ -9,7 +9,8 @@ it (Fig. 3.16); when it has none, :meth:`Failsafe.fallback` tries, in this order
 1. ``failsafe_replan``: an FMPC from x_0 (``replan_failsafe``); its first input is applied.
 2. ``failsafe`` / ``terminal_law``: the stored sequence, once it is re-checked against the
    new observation (a sequence certified on an older one may no longer be safe: a car
-   came into view, a TV moved). Past its end: the terminal law.
+   came into view, a TV moved) and found to settle in its lane under the terminal law
+   (:meth:`Failsafe.settles`). Past its end: the terminal law.
 3. ``emergency``: the terminal law now, braking in the lane at ``terminal_brake``; nothing
    is certified on this step, and it is recorded as such (unless the EV already stands:
    standing still is the safe state, :data:`STANDSTILL`).
