@@ -8,7 +8,9 @@ are means over the episodes (each scenario's mean weighted by its episodes). A f
 suite cannot give (highway-env's traffic has no monitor and no fault) is "-".
 
 Usage: ``python scripts/rl_comparison.py default=docs/results/runs/default
-stock=docs/results/runs/stock [--agents ppo,shield:ppo,...] --markdown FILE.md``.
+stock=docs/results/runs/stock [--agents ppo,shield:ppo,...] --markdown FILE.md``. A suite
+named twice pools the cells of both runs (agents run later on the same seeds); a cell in
+both is refused.
 """
 
 from __future__ import annotations
@@ -74,7 +76,11 @@ def table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("runs", nargs="+", help="SUITE=RUN_DIR (a folder with summary.json), in table order")
+    parser.add_argument(
+        "runs",
+        nargs="+",
+        help="SUITE=RUN_DIR (a folder with summary.json), in table order; a SUITE again adds its cells",
+    )
     parser.add_argument("--agents", help="comma-separated, in table order (default: every agent of the runs)")
     parser.add_argument("--markdown", type=Path, required=True)
     args = parser.parse_args(argv)
@@ -86,7 +92,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"'{spec}': expected SUITE=RUN_DIR")
         if not path.is_file():
             parser.error(f"'{spec}': no summary.json in {folder}")
-        runs[suite] = json.loads(path.read_text())
+        summary = json.loads(path.read_text())
+        shared = sorted(set(summary) & set(runs.get(suite, {})))
+        if shared:
+            parser.error(f"'{spec}': {shared[0]} is in an earlier run of suite '{suite}' too")
+        runs[suite] = {**runs.get(suite, {}), **summary}  # a suite named twice: its runs' cells together
     agents = (
         args.agents.split(",")
         if args.agents

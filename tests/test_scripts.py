@@ -416,3 +416,16 @@ def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> 
     assert rows[2][5] == rows[2][6] == "-"  # stock traffic: no fault, no monitor
     with pytest.raises(SystemExit):
         script.main(["default", "--markdown", str(out)])
+    with pytest.raises(SystemExit):  # the same cells twice
+        script.main([f"default={default}", f"default={default}", "--markdown", str(out)])
+    later = tmp_path / "later"  # agents run later on the same seeds join the suite's rows
+    later.mkdir()
+    ppo_only = {key: cell for key, cell in summary.items() if key.endswith("/ppo")}
+    (later / "summary.json").write_text(json.dumps(ppo_only))
+    rest = tmp_path / "rest"
+    rest.mkdir()
+    (rest / "summary.json").write_text(json.dumps({k: c for k, c in summary.items() if k not in ppo_only}))
+    argv = [f"default={rest}", f"default={later}", "--agents", "smpc_fmpc,ppo", "--markdown", str(out)]
+    assert script.main(argv) == 0
+    joined = [[cell.strip() for cell in line.split("|")[1:-1]] for line in out.read_text().splitlines()[2:]]
+    assert joined == rows[:2]
