@@ -213,8 +213,8 @@ class Failsafe:
         states, inputs = self.rollout(x0, 0)
         grids = scene.grids((states, inputs), 0)
         terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))
-        if self.fmpc.verify(x0, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) == "":
-            return self.settles(states[-1], terminal)
+        if self.holds_unsolved(x0, (states, inputs), terminal, grids):
+            return True
         return self.settings.responsible_followers and self.holds_in_lane(x0, (states, inputs), scene, 0)
 
     def holds_in_lane(self, x_start, trajectory: Trajectory, scene: Scene, offset: int, s_now=None, margin=0.0) -> bool:
@@ -222,15 +222,21 @@ class Failsafe:
         into one lane (:meth:`lane_entry`) and avoids the worst-case occupancy of every TV
         but those beside and behind it once it is inside, ending ``margin`` inside today's
         terminal set: a stored failsafe the responsible-followers rule accepts."""
-        states, inputs = trajectory
+        states = trajectory[0]
         entry = self.lane_entry(states)
         if entry is None:
             return False
         grids = scene.grids(trajectory, offset, self.behind(scene, entry[0]))
         terminal = self.sets.terminal(x_start, states[-1], scene.obstacles(grids, offset), s_now, margin)
-        if self.fmpc.verify(x_start, inputs, None, terminal, (grids.worst, grids.fmpc_strips)) != "":
-            return False
-        return self.settles(states[-1], terminal)
+        return self.holds_unsolved(x_start, trajectory, terminal, grids)
+
+    def holds_unsolved(self, x_start, trajectory: Trajectory, terminal: Terminal, grids: PlannerGrids) -> bool:
+        """Whether a sequence not solved on this observation (stored, or reused) is a failsafe
+        here: the exact model's path avoids the worst-case occupied cells of ``grids`` and
+        ends in ``terminal`` (:meth:`GridMPC.verify`), and it settles there (:meth:`settles`)."""
+        states, inputs = trajectory
+        occupied = (grids.worst, grids.fmpc_strips)
+        return self.fmpc.verify(x_start, inputs, None, terminal, occupied) == "" and self.settles(states[-1], terminal)
 
     def settles(self, end, terminal: Terminal) -> bool:
         """Whether the terminal law, braking from a failsafe's last state to a standstill,
@@ -243,7 +249,7 @@ class Failsafe:
         low, high = terminal.d_band
         if not (np.isfinite(low) or np.isfinite(high)):
             return True  # the thesis' set leaves d free
-        steps = math.ceil(float(self.model.speed(end)) / (self.sets.terminal_brake * self.dt) + 1e-9) + 1
+        steps = math.ceil(float(self.model.speed(end)) / (self.sets.terminal_brake * self.dt)) + 1  # to a standstill
         tail = self.terminal_law_rollout(end, steps)[0][1:, 2]
         tol = self.settings.solver.constraint_tolerance
         return bool(np.all((tail >= low - tol) & (tail <= high + tol)))
