@@ -422,3 +422,25 @@ def test_the_same_command_trains_the_same_model_bit_for_bit(tmp_path: Path, algo
     assert history == history_again
     assert weights.keys() == weights_again.keys()
     assert all(torch.equal(weights[k], weights_again[k]) for k in weights)
+
+
+def test_the_committed_road_models_fit_every_scenario_of_every_suite_and_family() -> None:
+    """Issue 16's acceptance, through the runner's own up-front check: each committed
+    ``road``-observation baseline loads for every scenario of every suite and for every
+    family (per EV model it draws, at its fewest and most lanes), and the mixture PPO also
+    for highway-env's stock traffic; the stock suite's ``ppo`` finds its per-lane models."""
+    from agents.rl import models_dir, observation_kind, read_manifest
+    from gridmpc_env.families import FAMILY_PREFIX, expand_families
+    from gridmpc_env.stock import is_stock
+
+    root = Path(__file__).parents[2] / "configs"
+    scenarios = {s for path in (root / "benchmarks").glob("*.yaml")
+                 for s in expand_families(list(benchmark.load_suite(str(path)).scenarios))}  # fmt: skip
+    scenarios |= {f"{FAMILY_PREFIX}{path.stem}" for path in (root / "families").glob("*.yaml")}
+    ours, stock = sorted(s for s in scenarios if not is_stock(s)), sorted(filter(is_stock, scenarios))
+    road = [algo for algo in ("ppo", "sac")
+            if all(observation_kind(read_manifest(models_dir() / f"{algo}_{ev}.zip")) == "road"
+                   for ev in ("point_mass", "bicycle"))]  # fmt: skip
+    assert "ppo" in road and len(ours) > 20 and len(stock) == 4
+    benchmark._check_models(ours, road)
+    benchmark._check_models(stock, ["ppo", "sb3:models/ppo_bicycle.zip"])
