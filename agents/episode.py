@@ -48,6 +48,8 @@ class EpisodeLog:
     """(smallest body distance [m], smallest TTC [s]) over each step's sub-steps."""
     contact: dict[str, Any] | None = None
     """The first contact and its at-fault classification (``gridmpc_env.safety.Contact``)."""
+    classified: bool = True
+    """Whether the env classifies contacts (False: an env whose info has no ``contact``)."""
     redraws: dict[str, int] = field(default_factory=dict)
     """Draws redone at reset: invalid placements, starts without a safe fallback."""
 
@@ -112,6 +114,6 @@ def run_episode(
         log.distances.append((float(info.get("min_distance", np.inf)), float(info.get("min_ttc", np.inf))))
         done = terminated or truncated
     log.crashed, log.offroad = bool(info["crashed"]), bool(info["offroad"])
-    log.contact = info.get("contact")
+    log.contact, log.classified = info.get("contact"), "contact" in info
     env.close()
     return log

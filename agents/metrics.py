@@ -64,9 +64,11 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
     contact = log.contact or {}
     out: dict[str, Any] = {
         "collision": float(log.crashed),
-        # The at-fault class needs the env's contact classification (ours; not highway-env's
-        # own traffic, whose env has no safety module): without it the class is unknown.
-        "collision_at_fault": float(bool(contact.get("at_fault", False))) if log.monitor else math.nan,
+        # The at-fault class needs the env's contact classification: without it (an env
+        # that has none, or a crash with no TV in reach) the class is unknown.
+        "collision_at_fault": float(bool(contact.get("at_fault", False)))
+        if log.classified and (contact or not log.crashed)
+        else math.nan,
         "collision_kind": str(contact.get("kind", "")),
         "collision_time": float(contact.get("time", math.nan)),
         "collision_delta_v": float(contact.get("delta_v", math.nan)),

@@ -36,6 +36,9 @@ from gridmpc_env._validation import ConfigError, build, check, deep_merge
 from gridmpc_env.actions import validate_action
 from gridmpc_env.config import EnvConfig
 from gridmpc_env.env import GridMPCHighwayEnv
+from gridmpc_env.safety import ContactTracker
+from gridmpc_env.safety.contact import pose
+from gridmpc_env.safety.geometry import distance_and_contact_time
 from gridmpc_env.scenarios import read_yaml
 
 STOCK_IDS = ("highway-v0", "highway-fast-v0")
@@ -196,6 +199,23 @@ class _View:
         return np.array([self.s, self._velocity[0], self.d, self._velocity[1]])
 
 
+class _Body(_View):
+    """A highway-env vehicle as the contact tracker sees it (``safety.contact.Body``): its
+    pose and velocity along and across the road in our frame, its rectangle, position and
+    velocity in highway-env's (distances and closing speeds do not change under the
+    reflection between the two frames)."""
+
+    def __init__(self, vehicle: Any, lanes: int, index: int = 0) -> None:
+        super().__init__(vehicle, lanes, index)
+        self.vehicle = vehicle
+        self.position = np.array(vehicle.position, dtype=float)
+        self.velocity = np.array(vehicle.velocity, dtype=float)
+        self.speed, self.heading = float(vehicle.speed), float(vehicle.heading)
+
+    def polygon(self) -> np.ndarray:
+        return np.asarray(self.vehicle.polygon())
+
+
 def stock_settings() -> dict[str, Any]:
     """The shipped adapter config (``configs/stock/highway.yaml``)."""
     path = Path(str(resources.files("gridmpc_env.configs.stock") / "highway.yaml"))
@@ -203,8 +223,11 @@ def stock_settings() -> dict[str, Any]:
 
 
 class StockHighwayEnv(GridMPCHighwayEnv):
-    """A stock highway-env env behind the ``gridmpc-highway-v0`` interface. The safety
-    monitor and the at-fault classification need our TV model and are not run here.
+    """A stock highway-env env behind the ``gridmpc-highway-v0`` interface. The EV's first
+    contact is classified (at fault or not) as in our env, from the bodies' motion at
+    highway-env's sub-steps; the safety monitor is not run here, since highway-env's
+    vehicles do not keep to declared bounds (see ``tv_model`` in
+    ``configs/stock/highway.yaml``).
 
     Args:
         scenario: a stock id with optional overrides (see the module docstring).
@@ -299,6 +322,9 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         observation_type.observe = lambda: np.zeros(observation_type.space().shape, dtype=np.float32)
         self.time = 0.0
         self._crashed = self._offroad = False
+        self.contacts = ContactTracker(LANE_WIDTH, self.config.distance_metrics)
+        self.contact = None
+        self._watch_substeps()
         self.estimator.reset()
         # MOBIL predicts a new follower's braking with its target speed; highway-env's
         # kinematic ego has none (read as 0: it would always "brake hard", so no TV would
@@ -311,6 +337,8 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         physical = self.actions.to_physical(normalized)
         # Our steering is positive to the left, highway-env's to the right (y points down).
         stock_action = self.actions.to_normalized(np.array([physical[0], -physical[1]]))
+        self.contacts.reset_step()
+        self._before = self._bodies()  # the poses the first sub-step starts from
         _, reward, _, truncated, _ = self.stock.step(stock_action.astype(np.float32))
         self.time += self.config.dt
         obs = self._observe()
@@ -324,6 +352,40 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         info["stock_reward"] = float(reward)
         terminated = self._crashed or self._offroad
         return obs, float(sum(info["rewards"].values())), terminated, bool(truncated) and not terminated, info
+
+    def _watch_substeps(self) -> None:
+        """Measure body distances and classify the EV's first contact at highway-env's own
+        integration sub-steps, as our env does at its own: wrap this episode's ``Road.step``
+        (highway-env builds a new road at every reset)."""
+        step = self._highway.road.step
+        dt_sub = 1.0 / self.config.simulation_frequency
+
+        def watched(dt: float) -> None:
+            step(dt)
+            self._clock += dt_sub
+            (ego, tvs), (ego_before, tvs_before) = self._bodies(), self._before
+            self._before = (ego, tvs)
+            self.contacts.measure(self._clock, ego, tvs)
+            if self.contact is None and self.ego.crashed and tvs:
+                hit = self._touching(ego, tvs)
+                before = (pose(ego_before), pose(tvs_before[hit]))
+                self.contact = self.contacts.classify(self._clock, ego, tvs[hit], hit, before)
+
+        self._highway.road.step = watched
+        self._clock = 0.0
+
+    def _bodies(self) -> tuple[_Body, list[_Body]]:
+        return _Body(self.ego, self.lanes), [_Body(tv, self.lanes, i) for i, tv in enumerate(self.tvs)]
+
+    @staticmethod
+    def _touching(ego: _Body, tvs: list[_Body]) -> int:
+        """The TV the EV ran into: the one whose rectangle is nearest (they overlap)."""
+        offsets = np.linalg.norm(np.array([tv.position for tv in tvs]) - ego.position, axis=1)
+        near = np.flatnonzero(offsets <= offsets.min() + 2 * np.hypot(ego.LENGTH, ego.WIDTH))
+        polygons = np.array([tvs[i].polygon()[:4] for i in near])
+        distance, _ = distance_and_contact_time(ego.polygon()[:4], polygons, ego.velocity,
+                                                np.array([tvs[i].velocity for i in near]))  # fmt: skip
+        return int(near[int(np.argmin(distance))])
 
     def render(self) -> np.ndarray | None:
         frame = self.stock.render()
@@ -369,6 +431,9 @@ class StockHighwayEnv(GridMPCHighwayEnv):
             "speed": float(self.ego.speed),
             "v_s": ego.road_velocity()[0],
             "crashed": self._crashed,
+            "min_distance": self.contacts.min_distance,
+            "min_ttc": self.contacts.min_ttc,
+            "contact": None if self.contact is None else self.contact._asdict(),
             "offroad": self._offroad,
             "ego_state": np.array([ego.s, float(self.ego.speed), ego.d, ego.heading_error]),
             "tv_states": self._measured.copy(),

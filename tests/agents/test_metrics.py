@@ -59,6 +59,15 @@ def test_metrics_of_a_real_episode() -> None:
     assert 28.0 < m["mean_speed"] < 30.5 and m["planner_ms_p95"] >= m["planner_ms_p50"] > 0
 
 
+def test_the_at_fault_class_is_unknown_without_a_classified_contact() -> None:
+    crashed, unclassified = _log(), _log()
+    crashed.crashed = True  # a crash the env found no TV for (contact None)
+    unclassified.classified = False  # an env without contact classification
+    assert np.isnan(episode_metrics(crashed)["collision_at_fault"])
+    assert np.isnan(episode_metrics(unclassified)["collision_at_fault"])
+    assert episode_metrics(_log())["collision_at_fault"] == 0.0  # classified, no contact
+
+
 def test_tv_lane_changes_counts_a_lane_change() -> None:
     log = run_episode("thesis_bicycle_lc", "idm", 0)  # the TV changes to the left lane
     assert episode_metrics(log)["tv_lane_changes"] == 1.0

@@ -136,7 +136,8 @@ def test_the_runner_drives_stock_scenarios(tmp_path: Path) -> None:
     assert {r["status"] for r in rows} == {"ok"} and len(rows) == 4
     assert {r["lanes"] for r in rows} == {"3", "2"} and {r["ego_model"] for r in rows} == {"bicycle"}
     assert all(float(r["mean_speed"]) > 10 for r in rows)
-    assert {r["collision_at_fault"] for r in rows} == {"nan"}  # highway-env's traffic cannot classify a contact
+    assert {r["collision_at_fault"] for r in rows} <= {"0.0", "1.0"}  # contacts are classified here too
+    assert all(float(r["min_distance"]) >= 0.0 for r in rows if r["min_distance"] != "nan")
 
 
 def test_the_adapter_pays_our_reward_and_keeps_highway_envs_in_the_info() -> None:
@@ -149,3 +150,47 @@ def test_the_adapter_pays_our_reward_and_keeps_highway_envs_in_the_info() -> Non
     assert reward == pytest.approx(sum(info["rewards"].values()))
     assert 0.0 <= info["stock_reward"] <= 1.0  # highway-env's normalized reward
     assert info["v_s"] == pytest.approx(float(base.ego.speed), rel=1e-3)  # straight, no steering
+
+
+def _staged(offset: float, tv_speed: float, ev_speed: float, tv_y: float) -> tuple[object, StockHighwayEnv]:
+    """highway-fast-v0 with 3 lanes and one TV, the EV in the middle lane (highway-env's y =
+    4) at ``ev_speed``, the TV ``offset`` ahead at highway-env's ``tv_y``, driving at
+    ``tv_speed`` (its IDM target too)."""
+    env = make_env("highway-fast-v0:lanes_count=3:vehicles_count=1")
+    base = unwrap(env)
+    env.reset(seed=0)
+    network, ego, tv = base.road.network, base.ego, base.tvs[0]
+    ego.position, ego.speed = np.array([ego.position[0], 4.0]), ev_speed
+    tv.position = np.array([ego.position[0] + offset, tv_y])
+    tv.heading, tv.speed, tv.target_speed = ego.heading, tv_speed, tv_speed
+    for vehicle in (ego, tv):
+        vehicle.lane_index = network.get_closest_lane_index(vehicle.position, vehicle.heading)
+        vehicle.lane = network.get_lane(vehicle.lane_index)
+    tv.target_lane_index = tv.lane_index
+    return env, base
+
+
+@pytest.mark.parametrize(
+    ("offset", "tv_speed", "ev_speed", "tv_y", "action", "kind", "at_fault"),
+    [
+        (15.0, 5.0, 25.0, 4.0, [1.0, 0.0], "rear_end", True),  # full throttle into a slow car ahead
+        (-8.0, 25.0, 0.0, 4.0, [-1.0, 0.0], "from_behind", False),  # stopped, a fast car 3 m behind
+        (0.0, 25.0, 25.0, 8.0, [0.0, -1.0], "side", True),  # steering right into the car beside
+        (0.0, 25.0, 25.0, 0.0, [0.0, 1.0], "side", True),  # ... and left
+    ],
+    ids=["rear_end", "from_behind", "side_right", "side_left"],
+)  # fmt: skip
+def test_the_evs_first_contact_in_highway_envs_traffic_is_classified(
+    offset: float, tv_speed: float, ev_speed: float, tv_y: float, action: list[float], kind: str, at_fault: bool
+) -> None:  # fmt: skip
+    """The adapter classifies the EV's first contact at highway-env's sub-steps as our env
+    does; that there was one, and with which car, is highway-env's own crash flag."""
+    env, base = _staged(offset, tv_speed, ev_speed, tv_y)
+    for _ in range(20):
+        *_, terminated, _, info = env.step(np.array(action))  # type: ignore[attr-defined]
+        if terminated:
+            break
+    assert info["crashed"] and base.ego.crashed and base.tvs[0].crashed
+    contact = info["contact"]
+    assert (contact["tv"], contact["kind"], contact["at_fault"]) == (0, kind, at_fault)
+    assert info["min_distance"] == 0.0
