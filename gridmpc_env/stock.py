@@ -338,6 +338,7 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         # Our steering is positive to the left, highway-env's to the right (y points down).
         stock_action = self.actions.to_normalized(np.array([physical[0], -physical[1]]))
         self.contacts.reset_step()
+        self._acceleration = float(physical[0])  # the command each sub-step starts from
         self._before = self._bodies()  # the poses the first sub-step starts from
         _, reward, _, truncated, _ = self.stock.step(stock_action.astype(np.float32))
         self.time += self.config.dt
@@ -361,6 +362,11 @@ class StockHighwayEnv(GridMPCHighwayEnv):
         dt_sub = 1.0 / self.config.simulation_frequency
 
         def watched(dt: float) -> None:
+            ego = self.ego
+            if not ego.crashed:  # (highway-env brakes a crashed car itself)
+                # Its speed clip is soft (a speed below 0 is pulled back at 1/s), so a car
+                # braked to a stop would roll backwards; our EV's brake holds it at a standstill.
+                ego.action["acceleration"] = max(self._acceleration, -float(ego.speed) / dt)
             step(dt)
             self._clock += dt_sub
             (ego, tvs), (ego_before, tvs_before) = self._bodies(), self._before

@@ -194,3 +194,21 @@ def test_the_evs_first_contact_in_highway_envs_traffic_is_classified(
     contact = info["contact"]
     assert (contact["tv"], contact["kind"], contact["at_fault"]) == (0, kind, at_fault)
     assert info["min_distance"] == 0.0
+
+
+@pytest.mark.parametrize("stock_id", ["highway-fast-v0", "highway-v0"])
+def test_a_braked_ev_stops_and_does_not_roll_backwards(stock_id: str) -> None:
+    """highway-env's speed clip alone lets a car braked at a standstill reverse (to -1.2 m/s
+    at highway-fast-v0's 5 Hz); the EV's speed bounds are [0, 40] m/s."""
+    env = make_env(f"{stock_id}:lanes_count=3:vehicles_count=1")
+    base = unwrap(env)
+    env.reset(seed=0)
+    base.ego.speed = 2.0
+    x = [float(base.ego.position[0])]
+    for _ in range(10):
+        env.step(np.array([-1.0, 0.0]))  # full braking: 8 m/s^2
+        x.append(float(base.ego.position[0]))
+        assert float(base.ego.speed) >= 0.0
+    assert float(base.ego.speed) == 0.0 and np.all(np.diff(x) >= 0.0)
+    sub_step = 1.0 / base.config.simulation_frequency  # highway-env's explicit Euler: one sub-step's travel off
+    assert x[-1] - x[0] == pytest.approx(2.0**2 / (2 * 8.0), abs=2.0 * sub_step)  # v^2 / 2a
