@@ -53,8 +53,9 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
             ``sb3:<model.zip>`` (a model trained for another env interface is refused) or
             ``shield:<agent>`` (any of those but smpc_fmpc, guarded by the FMPC).
         env: the env the agent will drive (it reads the road, the EV and TV models).
-        config: planner settings: a name in ``configs/agents``, a YAML path, a dict of
-            overrides or a :class:`PlannerSettings`; None uses ``configs/agents/<name>.yaml``.
+        config: planner settings (for ``shield:<agent>``, its guard's, SMPC + FMPC's): a name
+            in ``configs/agents``, a YAML path, a dict of overrides or a
+            :class:`PlannerSettings`; None uses ``configs/agents/<name>.yaml``.
     """
     from agents.planner import GridMPCAgent
     from gridmpc_env.env import unwrap
@@ -64,7 +65,9 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
         from agents.shield import ShieldAgent
 
         inner = name[len(SHIELD_PREFIX) :]
-        return ShieldAgent(make_agent(inner, env), env, name=name)
+        # ``config`` is the guard's: SMPC + FMPC's settings (the inner agent keeps its own).
+        guard = None if config is None else _planner_settings("smpc_fmpc", env, config)
+        return ShieldAgent(make_agent(inner, env), env, guard, name=name)
     if name.startswith(SB3_PREFIX):
         from agents.rl import SB3Agent
 
@@ -78,17 +81,21 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
         from agents.baselines import IDMAgent
 
         return IDMAgent(unwrap(env))
-    base = unwrap(env)
+    return GridMPCAgent(unwrap(env), _planner_settings(name, env, config), mode=name)  # type: ignore[arg-type]
+
+
+def _planner_settings(name: str, env: gym.Env, config: Any) -> PlannerSettings:
+    """The planner settings of agent ``name`` for ``env`` with the caller's ``config``."""
+    from gridmpc_env.env import unwrap
+
     # What the env says about its traffic (the stock adapter's `planner:`) sits between the
     # agent's YAML and the caller's overrides; explicit PlannerSettings are taken as they are.
-    traffic = base.planner_overrides
+    traffic = unwrap(env).planner_overrides
     if isinstance(config, PlannerSettings):
-        settings = config
-    elif isinstance(config, Mapping):
-        settings = load_agent_config(name, deep_merge(traffic, dict(config)))
-    else:
-        settings = load_agent_config(name if config is None else config, traffic)
-    return GridMPCAgent(base, settings, mode=name)  # type: ignore[arg-type]
+        return config
+    if isinstance(config, Mapping):
+        return load_agent_config(name, deep_merge(traffic, dict(config)))
+    return load_agent_config(name if config is None else config, traffic)
 
 
 __all__ = [

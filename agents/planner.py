@@ -223,28 +223,54 @@ class GridMPCAgent:
         info: dict[str, Any] = {"proposed": u0}
         if self.steps == 0:
             info["initial_failsafe"] = self._initial_failsafe(x0, scene)
-        x1 = self.model.step(x0, u0)
-        grids = scene.grids(self.failsafe.rollout(x1, 1), 1)
-        outside = self._leaves_road(x1)  # x_1 is the FMPC's start, which none of its constraints bounds
-        if outside:
-            fmpc = self.fmpc.refused(outside)
-        else:
-            fmpc, grids = self.failsafe.certify(x0, u0, grids, scene)
+        verdict, grids = self._certify_proposal(x0, u0, scene)
+        fmpc = verdict
         if fmpc.feasible:
             applied, u, certified = "agent", u0, True
             self.failsafe.store(fmpc.u)
         else:
             applied, u, certified = self.failsafe.fallback(x0, scene)
+            info["failsafe_input"] = u
+            nearest = self._nearest_certified(x0, u, u0, scene)
+            if nearest is not None:  # the FMPC shown is the one behind the input applied
+                (info["limited"], u, fmpc, grids), applied, certified = nearest, "agent_limited", True
+                self.failsafe.store(fmpc.u)
         self.certified = certified
         u = np.clip(u, self.model.u_min, self.model.u_max)
+        # fmpc_feasible / fmpc_reason: the proposal's own certificate (why it was refused)
         info.update(applied=applied, intervened=applied != "agent", invariant_holds=certified,
-                    fmpc_feasible=fmpc.feasible, fmpc_reason=fmpc.reason, fmpc_trajectory=fmpc.x,
+                    fmpc_feasible=verdict.feasible, fmpc_reason=verdict.reason, fmpc_trajectory=fmpc.x,
                     failsafe_available=len(self.failsafe.remaining()) > 0,
                     fmpc_regions=_regions_info(grids.fmpc_regions), fallback=self._committed(u),
                     total_ms=(time.perf_counter() - t_start) * 1e3)  # fmt: skip
         self.last_step_info = info
         self.steps += 1
         return u
+
+    def _certify_proposal(self, x0, u0, scene: Scene) -> tuple[MPCSolution, PlannerGrids]:
+        """The FMPC from x_1 = f(x_0, u0) that certifies u0 (refused where x_1 leaves the road)."""
+        x1 = self.model.step(x0, u0)
+        grids = scene.grids(self.failsafe.rollout(x1, 1), 1)
+        outside = self._leaves_road(x1)  # x_1 is the FMPC's start, which none of its constraints bounds
+        if outside:
+            return self.fmpc.refused(outside), grids
+        return self.failsafe.certify(x0, u0, grids, scene)
+
+    def _nearest_certified(self, x0, u_failsafe, u_proposed, scene: Scene):
+        """(alpha, input, FMPC, grids) of the certified input closest to a refused proposal on
+        the segment u_failsafe + alpha (u_proposed - u_failsafe), alpha in (0, 1), by
+        ``shield_search`` bisections, or None: a minimal intervention, each candidate under
+        the same certificate as the proposal."""
+        low, high, found = 0.0, 1.0, None
+        for _ in range(self.settings.shield_search):
+            alpha = 0.5 * (low + high)
+            u = np.clip(u_failsafe + alpha * (u_proposed - u_failsafe), self.model.u_min, self.model.u_max)
+            fmpc, grids = self._certify_proposal(x0, u, scene)
+            if fmpc.feasible:
+                low, found = alpha, (alpha, u, fmpc, grids)
+            else:
+                high = alpha
+        return found
 
     def _leaves_road(self, x1) -> str:
         """Why the state a proposal leads to is refused before any FMPC ('' if it is not): its

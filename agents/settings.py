@@ -127,6 +127,11 @@ class PlannerSettings:
     replan_failsafe: bool = True
     """When the SMPC's input is refused, re-plan the failsafe by an FMPC from x_0 and apply
     its first input; False applies the stored failsafe, as the thesis does."""
+    shield_search: int = 2
+    """``shield:<agent>`` only: where the FMPC refuses an agent's input, bisect this many times
+    between the failsafe's first input and the proposal for the certified input closest to
+    it, each candidate under the same certificate (a minimal intervention: it halves the
+    shielded PPO's jerk on hard traffic); 0 applies the failsafe's input as is."""
     smpc_rear_bound: bool = False
     """The SMPC's last state must be able to stop behind the TVs ahead (worst case, as the
     FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and
@@ -208,6 +213,7 @@ class PlannerSettings:
         check(self.beside_margin >= 0, "beside_margin", f"must be >= 0 m, got {self.beside_margin}")
         check(self.governor_brake >= 0, "governor_brake", f"must be >= 0 m/s^2, got {self.governor_brake}")
         check(self.cut_in_margin >= 0, "cut_in_margin", f"must be >= 0 m, got {self.cut_in_margin}")
+        check(self.shield_search >= 0, "shield_search", f"must be >= 0, got {self.shield_search}")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None) -> PlannerSettings:

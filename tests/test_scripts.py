@@ -429,3 +429,18 @@ def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> 
     assert script.main(argv) == 0
     joined = [[cell.strip() for cell in line.split("|")[1:-1]] for line in out.read_text().splitlines()[2:]]
     assert joined == rows[:2]
+
+
+def test_shield_ab_drives_the_same_episodes_under_each_setting(tmp_path: Path) -> None:
+    ab = _script("shield_ab")
+    out = tmp_path / "ab.md"
+    argv = ["--agent", "shield:idm", "--seed", "919000", "--episodes", "1", "--cells",
+            "family:cut_in:tv_behaviour=non_reactive", "--variants", "shield_search=0", "shield_search=0",
+            "--markdown", str(out), "--json", str(tmp_path / "ab.json")]  # fmt: skip
+    assert ab.main(argv) == 0
+    results = json.loads((tmp_path / "ab.json").read_text())
+    (first,) = results["shield_search=0"]  # the same setting twice is one variant
+    assert first["limited"] == 0.0 and first["at_fault"] == 0.0  # no search: nothing limited
+    assert out.read_text().count("| `shield_search=0` | 1 |") == 1
+    with pytest.raises(SystemExit, match="is not KEY=VALUE"):
+        ab.parse_variant("shield_search")

@@ -51,21 +51,23 @@ def test_the_wrapper_shields_a_reckless_policy_in_the_loop() -> None:
 def test_the_shield_keeps_a_policy_that_steers_for_the_edge_on_the_road(model: str) -> None:
     """A policy that steers for the right road edge at full lateral input, on an empty road:
     unshielded it leaves the road; behind the shield it does not, and the shield lets it
-    steer while a failsafe is certified."""
+    steer (in full or limited to the nearest certified input) while a failsafe is certified."""
     config = {"traffic": None, "duration": 8.0, "ego": {"model": model, "d": 1.75}}
     for shield in (False, True):
         env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config=config)
         env = ShieldWrapper(env) if shield else env
         env.reset(seed=0)
-        done, refused = False, []
+        done, steered, refused = False, [], []
         while not done:
             _, _, terminated, truncated, info = env.step(np.array([0.3, -1.0], dtype=np.float32))
             done = terminated or truncated
-            refused.append(shield and info["shield"]["intervened"])
+            if shield:
+                steered.append(info["shield"]["applied"] in ("agent", "agent_limited"))
+                refused.append(info["shield"]["applied"] not in ("agent", "agent_limited"))
+                assert info["shield"]["invariant_holds"]
         assert info["offroad"] != shield
         if shield:
-            assert not info["crashed"] and any(refused) and not all(refused)
-            assert info["shield"]["invariant_holds"]
+            assert not info["crashed"] and any(steered) and any(refused)
 
 
 def test_the_shield_refuses_a_proposal_whose_own_step_leaves_the_road() -> None:
@@ -195,3 +197,38 @@ def test_a_policy_trains_with_the_shield_in_the_loop(tmp_path: Path) -> None:
     assert manifest["shield"] is True and "--shield" in manifest["command"]
     env = train.make_env("mixture", shield=True)
     assert isinstance(env.env, ShieldWrapper)
+
+
+def test_a_refused_proposal_is_limited_to_the_nearest_certified_input() -> None:
+    """The minimal intervention (``shield_search``): where the FMPC refuses a proposal (full
+    steering for the road edge), the input applied lies on the segment from the failsafe's
+    input toward it, and the fallback committed behind it is safe by the monitor, which
+    shares no code with the planner; with no search only the failsafe's own input is."""
+    from agents import load_agent_config
+    from agents.planner import GridMPCAgent
+    from gridmpc_env.env import unwrap
+    from gridmpc_env.safety import Fallback, SafetyMonitor
+
+    config = {"traffic": None, "duration": 4.0, "ego": {"model": "bicycle", "d": 1.75}}
+    applied = {}
+    for search in (0, 2):
+        env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config=config)
+        base = unwrap(env)
+        guard = GridMPCAgent(base, load_agent_config("smpc_fmpc", {"shield_search": search}), mode="smpc_fmpc")
+        obs, _ = env.reset(seed=0)
+        guard.reset(0)
+        monitor, names = SafetyMonitor(base), []
+        for _ in range(12):
+            u = guard.shield(obs, base.actions.to_physical(np.array([0.3, -1.0])))
+            step = guard.last_step_info
+            committed = step["fallback"]
+            assert monitor.check(Fallback(np.asarray(committed["inputs"]), float(committed["brake"]))).safe
+            if step["applied"] == "agent_limited":
+                alpha, u_fs = step["limited"], step["failsafe_input"]
+                assert 0.0 < alpha < 1.0
+                segment = np.clip(u_fs + alpha * (step["proposed"] - u_fs), guard.model.u_min, guard.model.u_max)
+                np.testing.assert_allclose(u, segment)
+            names.append(step["applied"])
+            obs, *_ = env.step(base.actions.to_normalized(u))
+        applied[search] = names
+    assert "agent_limited" not in applied[0] and "agent_limited" in applied[2]
