@@ -127,11 +127,13 @@ class PlannerSettings:
     replan_failsafe: bool = True
     """When the SMPC's input is refused, re-plan the failsafe by an FMPC from x_0 and apply
     its first input; False applies the stored failsafe, as the thesis does."""
-    shield_search: int = 2
+    shield_search: int = 0
     """``shield:<agent>`` only: where the FMPC refuses an agent's input, bisect this many times
     between the failsafe's first input and the proposal for the certified input closest to
-    it, each candidate under the same certificate (a minimal intervention: it halves the
-    shielded PPO's jerk on hard traffic); 0 applies the failsafe's input as is."""
+    it, each candidate under the same certificate (a minimal intervention); 0 applies the
+    failsafe's input as is. Not the default yet: 2 halves the shielded agents' jerk on hard
+    traffic, but on rl_hard's seeds 6000-6099 the monitor flagged them in 2 (PPO) and 5
+    (IDM) of 1000 episodes, where with 0 in none (docs/rl.md)."""
     smpc_rear_bound: bool = False
     """The SMPC's last state must be able to stop behind the TVs ahead (worst case, as the
     FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and
