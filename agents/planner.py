@@ -257,14 +257,19 @@ class GridMPCAgent:
         return self.failsafe.certify(x0, u0, grids, scene)
 
     def _nearest_certified(self, x0, u_failsafe, u_proposed, scene: Scene):
-        """(alpha, input, FMPC, grids) of the certified input closest to a refused proposal on
-        the segment u_failsafe + alpha (u_proposed - u_failsafe), alpha in (0, 1), by
-        ``shield_search`` bisections, or None: a minimal intervention, each candidate under
-        the same certificate as the proposal."""
+        """(alpha, input, FMPC, grids) of the certified input closest to a refused proposal
+        in its longitudinal part: the failsafe's input with its acceleration moved alpha of
+        the way to the proposal's, alpha in (0, 1), by ``shield_search`` bisections; or None.
+        A minimal intervention, each candidate under the same certificate as the proposal.
+        The lateral input stays the failsafe's: blending it drifted the body onto the lane
+        line, where the in-lane failsafe's exemption for the cars behind ends (rl_hard seed
+        6060: emergency braking with a fast car behind)."""
         low, high, found = 0.0, 1.0, None
+        step = np.zeros_like(np.asarray(u_failsafe, dtype=float))
+        step[0] = float(u_proposed[0]) - float(u_failsafe[0])
         for _ in range(self.settings.shield_search):
             alpha = 0.5 * (low + high)
-            u = np.clip(u_failsafe + alpha * (u_proposed - u_failsafe), self.model.u_min, self.model.u_max)
+            u = np.clip(u_failsafe + alpha * step, self.model.u_min, self.model.u_max)
             fmpc, grids = self._certify_proposal(x0, u, scene)
             if fmpc.feasible:
                 low, found = alpha, (alpha, u, fmpc, grids)

@@ -201,9 +201,10 @@ def test_a_policy_trains_with_the_shield_in_the_loop(tmp_path: Path) -> None:
 
 def test_a_refused_proposal_is_limited_to_the_nearest_certified_input() -> None:
     """The minimal intervention (``shield_search``): where the FMPC refuses a proposal (full
-    steering for the road edge), the input applied lies on the segment from the failsafe's
-    input toward it, and the fallback committed behind it is safe by the monitor, which
-    shares no code with the planner; with no search only the failsafe's own input is."""
+    steering for the road edge), the input applied is the failsafe's with its acceleration
+    moved part of the way toward the proposal's, and the fallback committed behind it is
+    safe by the monitor, which shares no code with the planner; with no search only the
+    failsafe's own input is."""
     from agents import load_agent_config
     from agents.planner import GridMPCAgent
     from gridmpc_env.env import unwrap
@@ -226,9 +227,26 @@ def test_a_refused_proposal_is_limited_to_the_nearest_certified_input() -> None:
             if step["applied"] == "agent_limited":
                 alpha, u_fs = step["limited"], step["failsafe_input"]
                 assert 0.0 < alpha < 1.0
-                segment = np.clip(u_fs + alpha * (step["proposed"] - u_fs), guard.model.u_min, guard.model.u_max)
-                np.testing.assert_allclose(u, segment)
+                accel = u_fs[0] + alpha * (step["proposed"][0] - u_fs[0])
+                np.testing.assert_allclose(u, np.clip([accel, u_fs[1]], guard.model.u_min, guard.model.u_max))
             names.append(step["applied"])
             obs, *_ = env.step(base.actions.to_normalized(u))
         applied[search] = names
     assert "agent_limited" not in applied[0] and "agent_limited" in applied[2]
+
+
+def test_the_minimal_intervention_keeps_the_ev_in_its_lane_band() -> None:
+    """rl_hard's seed 6060 (now a development case): IDM / MOBIL steers for the next lane
+    with a fast car closing from behind. A search that blended the steering too drifted the
+    body onto the lane line, where the in-lane failsafe no longer leaves the car behind out,
+    and the failsafe ended in an emergency braking the monitor flagged. The search moves the
+    acceleration only: no violation, and the contact is the follower's (from behind)."""
+    from gridmpc_env.families import load_family, parse_family
+
+    scenario = "family:dense:tv_behaviour=responsible"
+    family, options = load_family(scenario), parse_family(scenario)
+    overrides = family.sample(6060, options.behaviour, options.bounds)
+    log = run_episode(family.base, "shield:idm", 6060, agent_config={"shield_search": 2}, env_config=overrides)
+    assert any(step["applied"] == "agent_limited" for step in log.steps)
+    assert all(v.safe for v in log.monitor) and all(step["applied"] != "emergency" for step in log.steps)
+    assert not log.contact or not log.contact["at_fault"]
