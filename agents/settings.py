@@ -129,11 +129,11 @@ class PlannerSettings:
     its first input; False applies the stored failsafe, as the thesis does."""
     shield_search: int = 0
     """``shield:<agent>`` only: where the FMPC refuses an agent's input, bisect this many times
-    between the failsafe's first input and the proposal for the certified input closest to
-    it, each candidate under the same certificate (a minimal intervention); 0 applies the
-    failsafe's input as is. Not the default yet: 2 halves the shielded agents' jerk on hard
-    traffic, but on rl_hard's seeds 6000-6099 the monitor flagged them in 2 (PPO) and 5
-    (IDM) of 1000 episodes, where with 0 in none (docs/rl.md)."""
+    on the acceleration between the failsafe's first input and the proposal's (the lateral
+    input stays the failsafe's) for the certified input closest to it, each candidate under
+    the same certificate (a minimal intervention: 2 halves the shielded agents' jerk on hard
+    traffic, docs/rl.md); 0 applies the failsafe's input as is. The default until the
+    declared rl_hard run (seeds 7000-7099) has checked it."""
     smpc_rear_bound: bool = False
     """The SMPC's last state must be able to stop behind the TVs ahead (worst case, as the
     FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and
