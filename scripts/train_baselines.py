@@ -8,6 +8,8 @@ and seed), resume the unfinished ones, and report them.
 - ``--report``: ``training.md`` (per run: the best and the last validation, where the best
   was; per algorithm and EV model: the mean and spread over seeds) and ``learning_curves.png``
   (validation return and collision rate against steps, mean and min-max over seeds).
+- ``--algos a,b``: only these algorithms of the config (``--select --algos sac`` leaves a
+  pilot out).
 - ``--select``: per algorithm and EV model, the seed with the best validation return becomes
   the committed baseline ``models/<algo>_<ev>.{zip,onnx,json,png}`` (what the agents
   ``ppo`` / ``sac`` run). Selection uses the validation seeds only, never the benchmark's.
@@ -81,13 +83,22 @@ def _from_root(path: Path) -> Path:
     return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
 
 
+ALGO_KEYS = {"timesteps", "eval_freq", "set", "seeds"}
+"""Keys of an algorithm's entry; ``seeds`` overrides the config's (a one-seed pilot)."""
+
+
 def load_runs(config: Path) -> list[Run]:
     data = yaml.safe_load(config.read_text())
     out = ROOT / data["out"] if not Path(data["out"]).is_absolute() else Path(data["out"])
+    for algo, spec in data["algos"].items():
+        unknown = sorted(set(spec) - ALGO_KEYS)
+        if unknown:
+            raise SystemExit(f"error: {config}: algos.{algo}: unknown key(s) {unknown} (valid: {sorted(ALGO_KEYS)})")
     return [
         Run(algo, ego, int(seed), int(spec["timesteps"]), int(spec["eval_freq"]), int(data["eval_episodes"]),
             str(data["scenario"]), out, tuple((k, json.dumps(v)) for k, v in (spec.get("set") or {}).items()))
-        for algo, spec in data["algos"].items() for ego in data["ego_models"] for seed in data["seeds"]
+        for algo, spec in data["algos"].items() for ego in data["ego_models"]
+        for seed in spec.get("seeds", data["seeds"])
     ]  # fmt: skip
 
 
@@ -220,8 +231,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--select", action="store_true", help="copy each group's best seed to --models only")
     parser.add_argument("--models", type=Path, default=models_dir(),
                         help="where --select puts the baselines (default: the package's models/)")  # fmt: skip
+    parser.add_argument("--algos", help="comma-separated: only these of the config's algorithms (e.g. --select "
+                        "--algos sac, leaving a pilot out)")  # fmt: skip
     args = parser.parse_args(argv)
     runs = load_runs(args.config)
+    if args.algos:
+        wanted, known = args.algos.split(","), sorted({r.algo for r in runs})
+        unknown = [a for a in wanted if a not in known]
+        if unknown:
+            parser.error(f"--algos: {', '.join(unknown)} not in {args.config} (has {', '.join(known)})")
+        runs = [r for r in runs if r.algo in wanted]
     if args.select:
         print("\n".join(select(runs, args.models)))
         return 0

@@ -185,6 +185,27 @@ def test_train_baselines_trains_every_seed_reports_and_selects(tmp_path: Path) -
     assert chosen["onnx"]["file"] == "ppo_point_mass.onnx" and (models / "ppo_point_mass.onnx").is_file()
 
 
+def test_train_baselines_takes_an_algorithms_own_seeds_and_refuses_unknown_keys(tmp_path: Path, capsys) -> None:
+    driver = _script("train_baselines")
+    config = tmp_path / "plan.yaml"
+    plan = {"scenario": "mixture", "out": str(tmp_path), "ego_models": ["point_mass", "bicycle"], "seeds": [0, 1, 2],
+            "eval_episodes": 1, "algos": {"sac": {"timesteps": 64, "eval_freq": 64},
+                                          "tqc": {"timesteps": 64, "eval_freq": 64, "seeds": [0]}}}  # fmt: skip
+    config.write_text(json.dumps(plan))
+    names = [r.name for r in driver.load_runs(config)]
+    tqc = [n for n in names if n.startswith("tqc")]
+    assert len(names) == 8 and tqc == ["tqc_point_mass_seed0", "tqc_bicycle_seed0"]
+    plan["algos"]["tqc"]["seed"] = [1]
+    config.write_text(json.dumps(plan))
+    with pytest.raises(SystemExit, match=r"algos.tqc: unknown key\(s\) \['seed'\]"):
+        driver.load_runs(config)
+    del plan["algos"]["tqc"]["seed"]
+    config.write_text(json.dumps(plan))
+    with pytest.raises(SystemExit) as stop:
+        driver.main(["--config", str(config), "--report", "--algos", "td3"])
+    assert stop.value.code == 2 and "--algos: td3 not in" in capsys.readouterr().err
+
+
 def test_train_baselines_names_the_model_from_the_project_root() -> None:
     """A manifest's command works on any checkout: a run inside the project is given its
     path from the root (the trainings run there); one outside keeps its own."""

@@ -4,7 +4,7 @@
 # with the changes it lists). Validation: the held-out seeds 100000.. of the mixture;
 # the benchmark's seeds (0.., 1000.., 4000..) are never trained or selected on.
 # Run: python scripts/train_baselines.py --jobs 2 (resumes unfinished runs), then
-#      python scripts/train_baselines.py --report
+#      python scripts/train_baselines.py --report, and --select --algos ppo,sac
 scenario: mixture
 out: models/runs
 ego_models: [point_mass, bicycle]
@@ -16,3 +16,6 @@ algos:
   # mass rose from 33 to 59 in validation return over 300k (docs/results/rl_pilots); PPO's 1M had, from
   # 250k on (models/runs/ppo_point_mass_seed0.png)
   sac: {timesteps: 1000000, eval_freq: 50000}
+  # sb3-contrib's TQC, a one-seed pilot against SAC at equal steps: it joins the committed
+  # baselines (with seeds 1 and 2) only if it beats both (issue 16)
+  tqc: {timesteps: 1000000, eval_freq: 50000, seeds: [0]}
