@@ -15,7 +15,7 @@ METRICS = (
     "mean_speed_error",
     "tvs_overtaken", "tv_lane_changes", "min_gap", "min_distance", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
-    "intervention_rate", "emergency_rate", "emergency_steps", "uncertified_steps", "monitor_violations",
+    "intervention_rate", "limited_rate", "emergency_rate", "emergency_steps", "uncertified_steps", "monitor_violations",
     "first_violation_time",
     "start_redraws", "placement_redraws",
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
@@ -50,6 +50,9 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
     - ``monitor_violations``: steps at which the fallback the agent committed to (full
       braking in its lane for agents without one) could hit a TV it would be blamed for
       (``gridmpc_env.safety.monitor``); ``first_violation_time`` [s] of the first.
+    - ``intervention_rate`` / ``limited_rate``: shielded agents' share of steps whose proposal
+      the shield changed, and of those it only limited (the nearest certified input,
+      ``shield_search``) instead of replacing it by the failsafe's; NaN for other agents.
     - ``emergency_rate`` / ``emergency_steps``: share and number of steps on emergency braking
       (neither the FMPC, its re-plan nor the re-checked stored failsafe was valid, so the
       planner braked in its lane at once, ``agents.failsafe``); NaN for other agents.
@@ -109,6 +112,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
         fmpc_feasible_rate=float(np.mean(fmpc)) if fmpc else math.nan,
         failsafe_rate=float(sum(a in FALLBACKS for a in applied) / steps_n) if guarded else math.nan,
         intervention_rate=float(np.mean(shielded)) if shielded else math.nan,
+        limited_rate=float(applied.count("agent_limited") / steps_n) if shielded else math.nan,
         emergency_rate=float(applied.count("emergency") / steps_n) if guarded else math.nan,
         emergency_steps=float(applied.count("emergency")) if guarded else math.nan,
         uncertified_steps=float(invariant.count(False)) if invariant else math.nan,

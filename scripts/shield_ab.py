@@ -51,7 +51,7 @@ def episode(agent: str, cell: str, seed: int, settings: dict[str, Any]) -> dict[
     return {
         "at_fault": m["collision_at_fault"], "flagged": float(m["monitor_violations"] > 0), "offroad": m["offroad"],
         "speed": m["mean_speed"], "jerk": m["rms_jerk"], "intervened": m["intervention_rate"],
-        "limited": float(np.mean([s.get("applied") == "agent_limited" for s in log.steps])),
+        "limited": m["limited_rate"],
         "ms": float(np.mean([s["total_ms"] for s in log.steps])),
     }  # fmt: skip
 
