@@ -210,8 +210,10 @@ class GridMPCAgent:
         """The physical input to apply when another agent proposes ``proposed``: the same
         certificate as SMPC + FMPC's (Fig. 3.16 with the proposal in place of the SMPC's
         first input): applied only if an FMPC from the state it leads to ends in the
-        terminal set, else the failsafe (re-planned, stored and re-checked, or braking).
-        ``last_step_info["applied"]`` is ``agent`` where the proposal went through."""
+        terminal set, else the failsafe (re-planned, stored and re-checked, or braking), or
+        with ``shield_search`` the certified input nearest the proposal toward it.
+        ``last_step_info["applied"]`` is ``agent`` where the proposal went through,
+        ``agent_limited`` where it was limited."""
         t_start = time.perf_counter()
         x0 = self.model.state_from_obs(obs["ego"])
         tvs = obs["tvs"]
@@ -224,15 +226,15 @@ class GridMPCAgent:
         if self.steps == 0:
             info["initial_failsafe"] = self._initial_failsafe(x0, scene)
         verdict, grids = self._certify_proposal(x0, u0, scene)
-        fmpc = verdict
-        if fmpc.feasible:
+        fmpc = verdict  # the FMPC behind the input applied (shown in the step's info)
+        if verdict.feasible:
             applied, u, certified = "agent", u0, True
-            self.failsafe.store(fmpc.u)
+            self.failsafe.store(verdict.u)
         else:
             applied, u, certified = self.failsafe.fallback(x0, scene)
             info["failsafe_input"] = u
             nearest = self._nearest_certified(x0, u, u0, scene)
-            if nearest is not None:  # the FMPC shown is the one behind the input applied
+            if nearest is not None:
                 (info["limited"], u, fmpc, grids), applied, certified = nearest, "agent_limited", True
                 self.failsafe.store(fmpc.u)
         self.certified = certified
