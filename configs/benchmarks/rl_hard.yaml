@@ -6,13 +6,13 @@
 # validation (from 100000) and RL training (from 10^7). The first run, on 5000-5099 at
 # 596548c (PPO only), found the shield's unchecked first step (docs/rl.md); those
 # episodes have been looked at, so they are development cases now.
-# Needs the RL baselines on the road observation (scripts/train_baselines.py; until they
-# are committed the runner refuses ppo / sac here, naming the interface).
+# Needs the RL baselines on the road observation: sac and shield:sac join when SAC's
+# successor is committed (the 2-lane SAC is refused here, naming the interface).
 # shield:idm: the failsafe behind a rule-based driver too (IDM / MOBIL, which is at fault in
 # a few hard episodes alone).
 # Run: gridmpc-bench --suite rl_hard --out results/rl_hard
 scenarios: [family:cut_in, family:braking, family:jam_tail, family:dense, family:mixed]
-agents: [ppo, sac, shield:ppo, shield:sac, shield:idm, smpc_fmpc, smpc, idm]
+agents: [ppo, shield:ppo, shield:idm, smpc_fmpc, smpc, idm]
 episodes: 100
 seed: 6000
 workers: 2

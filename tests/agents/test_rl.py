@@ -444,3 +444,13 @@ def test_the_committed_road_models_fit_every_scenario_of_every_suite_and_family(
     assert "ppo" in road and len(ours) > 20 and len(stock) == 4
     benchmark._check_models(ours, road)
     benchmark._check_models(stock, ["ppo", "sb3:models/ppo_bicycle.zip"])
+
+
+def test_every_suite_runs_its_own_agents_on_its_own_scenarios() -> None:
+    """What a newcomer runs first, ``gridmpc-bench --suite NAME``: no suite lists an agent
+    whose model the runner would refuse on one of the suite's scenarios."""
+    from gridmpc_env.families import expand_families
+
+    for path in sorted((Path(__file__).parents[2] / "configs" / "benchmarks").glob("*.yaml")):
+        suite = benchmark.load_suite(str(path))
+        benchmark._check_models(expand_families(list(suite.scenarios)), list(suite.agents))
