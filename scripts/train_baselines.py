@@ -195,7 +195,8 @@ def plot(runs: list[Run], path: Path) -> None:
                 scale = 100.0 if key == "collision_rate" else 1.0
                 ax = axes[row, col]
                 colour = agent_color(algo)
-                ax.plot(steps, scale * values.mean(axis=0), color=colour, label=f"{algo.upper()} ({len(group)} seeds)")
+                seeds = f"{len(group)} seed" + ("s" if len(group) != 1 else "")
+                ax.plot(steps, scale * values.mean(axis=0), color=colour, label=f"{algo.upper()} ({seeds})")
                 ax.fill_between(steps, scale * values.min(axis=0), scale * values.max(axis=0), color=colour, alpha=0.2)
         axes[0, col].set(title=f"{ego.replace('_', ' ')} EV", ylabel="validation return (mean, min-max)")
         axes[1, col].set(xlabel="training steps", ylabel="validation collisions [%]")
