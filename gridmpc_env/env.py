@@ -6,7 +6,7 @@ the reward and the renderer each live in their own module.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -218,18 +218,12 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return obs
 
     def _ego_collides(self) -> int | None:
-        """Index of a TV whose rectangle intersects the EV's (highway-env's test), or None."""
-        ego = self.ego
-        polygon = None
-        for index, tv in enumerate(self.tvs):
-            reach = (tv.diagonal + ego.diagonal) / 2
-            if abs(tv.s - ego.s) > reach or abs(tv.d - ego.d) > reach:
-                continue  # too far apart to touch: skip the exact rectangle test
-            polygon = ego.polygon() if polygon is None else polygon
-            if hw_utils.are_polygons_intersecting(polygon, tv.polygon(), np.zeros(2), np.zeros(2))[0]:
-                ego.crashed = tv.crashed = True
-                return index
-        return None
+        """Index of a TV whose rectangle intersects the EV's (:func:`touching`), or None;
+        both are marked crashed."""
+        index = touching(self.ego, self.tvs)
+        if index is not None:
+            self.ego.crashed = self.tvs[index].crashed = True
+        return index
 
     def _ego_d(self) -> float:
         """The EV's lateral position d in the road frame [m]."""
@@ -268,6 +262,20 @@ class GridMPCHighwayEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "min_ttc": self.contacts.min_ttc,
             "contact": None if self.contact is None else self.contact._asdict(),
         }
+
+
+def touching(ego: Any, tvs: Sequence[Any]) -> int | None:
+    """Index of the first TV whose rectangle intersects the EV's (highway-env's test), or
+    None. The bodies need ``s``, ``d``, ``diagonal`` and ``polygon()``."""
+    polygon = None
+    for index, tv in enumerate(tvs):
+        reach = (tv.diagonal + ego.diagonal) / 2
+        if abs(tv.s - ego.s) > reach or abs(tv.d - ego.d) > reach:
+            continue  # too far apart to touch: skip the exact rectangle test
+        polygon = ego.polygon() if polygon is None else polygon
+        if hw_utils.are_polygons_intersecting(polygon, tv.polygon(), np.zeros(2), np.zeros(2))[0]:
+            return index
+    return None
 
 
 def unwrap(env: gym.Env) -> GridMPCHighwayEnv:

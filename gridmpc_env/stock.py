@@ -35,10 +35,9 @@ from gymnasium.envs.registration import load_env_creator
 from gridmpc_env._validation import ConfigError, build, check, deep_merge
 from gridmpc_env.actions import validate_action
 from gridmpc_env.config import EnvConfig
-from gridmpc_env.env import GridMPCHighwayEnv
+from gridmpc_env.env import GridMPCHighwayEnv, touching
 from gridmpc_env.safety import ContactTracker
 from gridmpc_env.safety.contact import pose
-from gridmpc_env.safety.geometry import distance_and_contact_time
 from gridmpc_env.scenarios import read_yaml
 
 STOCK_IDS = ("highway-v0", "highway-fast-v0")
@@ -211,6 +210,7 @@ class _Body(_View):
         self.position = np.array(vehicle.position, dtype=float)
         self.velocity = np.array(vehicle.velocity, dtype=float)
         self.speed, self.heading = float(vehicle.speed), float(vehicle.heading)
+        self.diagonal = float(vehicle.diagonal)
 
     def polygon(self) -> np.ndarray:
         return np.asarray(self.vehicle.polygon())
@@ -372,8 +372,8 @@ class StockHighwayEnv(GridMPCHighwayEnv):
             (ego, tvs), (ego_before, tvs_before) = self._bodies(), self._before
             self._before = (ego, tvs)
             self.contacts.measure(self._clock, ego, tvs)
-            if self.contact is None and self.ego.crashed and tvs:
-                hit = self._touching(ego, tvs)
+            hit = touching(ego, tvs) if self.contact is None and self.ego.crashed else None
+            if hit is not None:  # (highway-env's crash flag; the car it ran into, by our env's test)
                 before = (pose(ego_before), pose(tvs_before[hit]))
                 self.contact = self.contacts.classify(self._clock, ego, tvs[hit], hit, before)
 
@@ -382,16 +382,6 @@ class StockHighwayEnv(GridMPCHighwayEnv):
 
     def _bodies(self) -> tuple[_Body, list[_Body]]:
         return _Body(self.ego, self.lanes), [_Body(tv, self.lanes, i) for i, tv in enumerate(self.tvs)]
-
-    @staticmethod
-    def _touching(ego: _Body, tvs: list[_Body]) -> int:
-        """The TV the EV ran into: the one whose rectangle is nearest (they overlap)."""
-        offsets = np.linalg.norm(np.array([tv.position for tv in tvs]) - ego.position, axis=1)
-        near = np.flatnonzero(offsets <= offsets.min() + 2 * np.hypot(ego.LENGTH, ego.WIDTH))
-        polygons = np.array([tvs[i].polygon()[:4] for i in near])
-        distance, _ = distance_and_contact_time(ego.polygon()[:4], polygons, ego.velocity,
-                                                np.array([tvs[i].velocity for i in near]))  # fmt: skip
-        return int(near[int(np.argmin(distance))])
 
     def render(self) -> np.ndarray | None:
         frame = self.stock.render()
