@@ -191,7 +191,9 @@ def test_each_onnx_policy_gives_the_torch_policys_action(model: Path) -> None:
     )
     features = np.concatenate([np.array(seen), drawn]).astype(np.float32)
     expected, _ = torch_agent.model.predict(features, deterministic=True)
-    np.testing.assert_allclose(onnx.act(features), expected, atol=1e-5, rtol=0)
+    # float32 both ways, summed in another order: up to 1.5e-5 seen on SAC's wider layers
+    # (1e-4 of the action box is under 1e-3 m/s^2), far below any policy difference.
+    np.testing.assert_allclose(onnx.act(features), expected, atol=1e-4, rtol=0)
     env.close()
 
 
@@ -441,9 +443,9 @@ def test_the_committed_road_models_fit_every_scenario_of_every_suite_and_family(
     road = [algo for algo in ("ppo", "sac")
             if all(observation_kind(read_manifest(models_dir() / f"{algo}_{ev}.zip")) == "road"
                    for ev in ("point_mass", "bicycle"))]  # fmt: skip
-    assert "ppo" in road and len(ours) > 20 and len(stock) == 4
+    assert road == ["ppo", "sac"] and len(ours) > 20 and len(stock) == 4
     benchmark._check_models(ours, road)
-    benchmark._check_models(stock, ["ppo", "sb3:models/ppo_bicycle.zip"])
+    benchmark._check_models(stock, ["ppo", "sb3:models/ppo_bicycle.zip", "sb3:models/sac_bicycle.zip"])
 
 
 def test_every_suite_runs_its_own_agents_on_its_own_scenarios() -> None:
