@@ -127,12 +127,15 @@ class PlannerSettings:
     replan_failsafe: bool = True
     """When the SMPC's input is refused, re-plan the failsafe by an FMPC from x_0 and apply
     its first input; False applies the stored failsafe, as the thesis does."""
-    shield_search: int = 2
+    shield_search: int = 0
     """``shield:<agent>`` only: where the FMPC refuses an agent's input, bisect this many times
     on the acceleration between the failsafe's first input and the proposal's (the lateral
     input stays the failsafe's) for the certified input closest to it, each candidate under
     the same certificate (a minimal intervention: 2 halves the shielded agents' jerk on hard
-    traffic, docs/rl.md); 0 applies the failsafe's input as is."""
+    traffic, docs/rl.md); 0 applies the failsafe's input as is. Opt-in: on rl_hard's declared
+    seeds 7000-7099 it led shield:sac once (seed 7047) into an in-lane failsafe that the next
+    step's re-check refused (an emergency braking the monitor flagged); with 0 that episode
+    has none."""
     smpc_rear_bound: bool = False
     """The SMPC's last state must be able to stop behind the TVs ahead (worst case, as the
     FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and

@@ -29,6 +29,6 @@ terminal_brake: null      # terminal control law's largest deceleration [m/s^2];
 # Additions to the thesis (agents/planner.py docstring); the guarantee is unchanged:
 acceptance_margin: 2.0    # the FMPC certifying u_SMPC(0) ends this far inside the terminal set [m]
 replan_failsafe: true     # a refused step re-plans the failsafe by an FMPC from x_0
-shield_search: 2          # shield:<agent>: bisections toward a refused proposal for the nearest certified input (0: the failsafe's as is; see PlannerSettings)
+shield_search: 0          # shield:<agent>: bisections toward a refused proposal for the nearest certified input (0: the failsafe's as is; opt-in, see PlannerSettings)
 smpc_rear_bound: false    # the SMPC's last state can still stop behind the TVs ahead (stock traffic: true)
 keep_lane_retry: false    # an infeasible lane change waits: the SMPC re-solved in the EV's lane (stock: true)
