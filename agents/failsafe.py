@@ -196,7 +196,13 @@ class Failsafe:
             if attempt == 0:
                 terminal = self.sets.terminal(x0, guess[0][-1], obstacles)
                 guess = self.braking_rollout(x0, self.settings.horizon_fmpc, terminal)
-        in_lane = self.solve_in_lane(x0, scene, 0)
+        # The in-lane FMPC as well: first ``acceptance_margin`` inside the set. The set's
+        # stopping rows are tangents, so an end between two of them may lie up to a few
+        # decimetres past the true stopping limit, and the terminal law carries that end out
+        # of the rows a step later: the re-check refuses it (rl_hard seed 7047).
+        in_lane = self.solve_in_lane(x0, scene, 0, margin=self.settings.acceptance_margin)
+        if (in_lane is None or not in_lane.feasible) and self.settings.acceptance_margin > 0:
+            in_lane = self.solve_in_lane(x0, scene, 0)
         return in_lane if in_lane is not None and in_lane.feasible else None
 
     def recheck(self, x0, scene: Scene) -> bool:

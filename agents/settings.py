@@ -132,10 +132,10 @@ class PlannerSettings:
     on the acceleration between the failsafe's first input and the proposal's (the lateral
     input stays the failsafe's) for the certified input closest to it, each candidate under
     the same certificate (a minimal intervention: 2 halves the shielded agents' jerk on hard
-    traffic, docs/rl.md); 0 applies the failsafe's input as is. Opt-in: on rl_hard's declared
-    seeds 7000-7099 it led shield:sac once (seed 7047) into an in-lane failsafe that the next
-    step's re-check refused (an emergency braking the monitor flagged); with 0 that episode
-    has none."""
+    traffic, docs/rl.md); 0 applies the failsafe's input as is. Opt-in until a declared run
+    has checked it: on rl_hard's seeds 7000-7099 it led shield:sac once (seed 7047) to an
+    in-lane replan at the terminal set's very edge, which the next re-check refused (an
+    emergency braking the monitor flagged); that replan keeps ``acceptance_margin`` now."""
     smpc_rear_bound: bool = False
     """The SMPC's last state must be able to stop behind the TVs ahead (worst case, as the
     FMPC's terminal set): the EV follows a slower TV smoothly instead of closing in and

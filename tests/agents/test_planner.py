@@ -235,7 +235,12 @@ def test_a_stored_in_lane_failsafe_that_still_holds_certifies_the_step_without_a
         return found
 
     monkeypatch.setattr(Failsafe, "reused_in_lane", reuse)
-    monkeypatch.setattr(Failsafe, "solve_in_lane", lambda self, *a: calls.append(("solve",)) or real_solve(self, *a))
+
+    def solve(self, *args, **kwargs):
+        calls.append(("solve",))
+        return real_solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(Failsafe, "solve_in_lane", solve)
     for reused in (True, False):
         calls.clear()
         log = run_episode("random_two_lane", "smpc_fmpc", 0, env_config=cfg,

@@ -252,18 +252,17 @@ def test_the_minimal_intervention_keeps_the_ev_in_its_lane_band() -> None:
     assert not log.contact or not log.contact["at_fault"]
 
 
-@pytest.mark.parametrize(
-    "search",
-    [0, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason="open: an in-lane replan the next re-check refuses"))],
-)
+@pytest.mark.parametrize("search", [0, 2])
 def test_the_shielded_sac_keeps_a_failsafe_behind_a_lane_change(search: int) -> None:
     """rl_hard's declared seed 7047 (now a development case): SAC changes lanes to the left
     on a curve, a non-reactive car 17 m behind in the lane beyond drifting toward the EV's
-    target lane. With the failsafe's own input (``shield_search: 0``, the default) the
-    shield keeps a failsafe throughout. With two bisections it accepts a gentler braking in
-    mid-change; a step later only an in-lane failsafe is left (the replan's), which the
-    re-check after it refuses, and the emergency braking that follows is flagged by the
-    monitor (the one violation of the declared run). xfail until that certificate holds."""
+    target lane. With two bisections the shield accepted a gentler braking in mid-change; a
+    step later only an in-lane failsafe was left, the replan's, solved to the very edge of
+    the terminal set's stopping rows. Those rows are tangents to the stopping limit: an end
+    between two of them lay 0.2 m past the limit, the terminal law carried it out of the
+    rows, the next re-check refused it, and the emergency braking that followed was flagged
+    by the monitor. The in-lane replan now ends ``acceptance_margin`` inside the set first,
+    as the other replans do: with and without the search, no emergency, no violation."""
     from gridmpc_env.families import load_family, parse_family
 
     scenario = "family:mixed:tv_behaviour=non_reactive"
@@ -271,5 +270,6 @@ def test_the_shielded_sac_keeps_a_failsafe_behind_a_lane_change(search: int) -> 
     overrides = family.sample(7047, options.behaviour, options.bounds)
     assert overrides["ego"]["model"] == "bicycle"  # the premise
     log = run_episode(family.base, "shield:sac", 7047, agent_config={"shield_search": search}, env_config=overrides)
+    assert search == 0 or any(step["applied"] == "agent_limited" for step in log.steps)
     assert all(step["applied"] != "emergency" for step in log.steps)
     assert all(v.safe for v in log.monitor)
