@@ -25,10 +25,40 @@ SB3_PREFIX = "sb3:"
 
 SHIELD_PREFIX = "shield:"
 
+PLANNED = ("smpc", "smpc_fmpc")
+"""The agents whose planner settings a name's ``:key=value`` options set (and ``shield:``)."""
+
+
+def split_settings(name: str) -> tuple[str, dict[str, Any]]:
+    """``(agent, settings)`` of an agent name with planner settings after it, as a family
+    takes options: ``shield:sac:shield_search=2`` is ``shield:sac`` with its guard's
+    ``shield_search`` at 2 (each value read as YAML); a name without ``=`` has none."""
+    import yaml
+
+    parts = name.split(":")
+    k = len(parts)
+    while k > 1 and "=" in parts[k - 1]:
+        k -= 1
+    settings = {}
+    for part in parts[k:]:
+        key, _, value = part.partition("=")
+        settings[key] = yaml.safe_load(value) if value else None
+    return ":".join(parts[:k]), settings
+
 
 def check_agent_name(name: str) -> None:
     """ValueError naming ``name`` unless it is an agent name, ``sb3:<path>`` or
-    ``shield:<agent>``."""
+    ``shield:<agent>``, with planner settings (``:key=value``) only where a planner runs."""
+    base, settings = split_settings(name)
+    if settings:
+        if not (base.startswith(SHIELD_PREFIX) or base in PLANNED):
+            raise ValueError(f"agent '{name}': only smpc, smpc_fmpc and shield:<agent> take planner settings "
+                             "(:key=value)")  # fmt: skip
+        try:
+            load_agent_config("smpc_fmpc" if base.startswith(SHIELD_PREFIX) else base, settings)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"agent '{name}': {err}") from None
+        name = base
     if name.startswith(SHIELD_PREFIX):
         inner = name[len(SHIELD_PREFIX) :]
         if not inner or inner.startswith(SHIELD_PREFIX) or inner in ("smpc_fmpc",):
@@ -51,7 +81,9 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
         name: ``smpc`` (SMPC only), ``smpc_fmpc`` (SMPC guarded by the FMPC), ``idm``,
             ``ppo`` / ``sac`` (the committed baselines for the env's EV model),
             ``sb3:<model.zip>`` (a model trained for another env interface is refused) or
-            ``shield:<agent>`` (any of those but smpc_fmpc, guarded by the FMPC).
+            ``shield:<agent>`` (any of those but smpc_fmpc, guarded by the FMPC); ``smpc``,
+            ``smpc_fmpc`` and ``shield:<agent>`` take planner settings after the name
+            (``shield:sac:shield_search=2``), as ``config`` does.
         env: the env the agent will drive (it reads the road, the EV and TV models).
         config: planner settings (for ``shield:<agent>``, its guard's, SMPC + FMPC's): a name
             in ``configs/agents``, a YAML path, a dict of overrides or a
@@ -61,6 +93,11 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     from gridmpc_env.env import unwrap
 
     check_agent_name(name)
+    base, settings = split_settings(name)
+    if settings:  # ``name:key=value``: overrides of the planner's (the guard's) settings
+        if config is not None:
+            raise ValueError(f"agent '{name}': planner settings both in the name and as config")
+        return make_agent(base, env, settings)
     if name.startswith(SHIELD_PREFIX):
         from agents.shield import ShieldAgent
 
@@ -106,4 +143,5 @@ __all__ = [
     "check_agent_name",
     "load_agent_config",
     "make_agent",
+    "split_settings",
 ]

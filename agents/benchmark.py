@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from agents import AGENT_NAMES, SB3_PREFIX, SHIELD_PREFIX, check_agent_name, replay
+from agents import AGENT_NAMES, SB3_PREFIX, SHIELD_PREFIX, check_agent_name, replay, split_settings
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
 from agents.episode import run_episode
@@ -394,6 +394,7 @@ def _epilog() -> str:
         f"stock envs: {names(STOCK_IDS)} (highway-env's own traffic; options as <id>:lanes_count=3)",
         f"suites:     {names(available('benchmarks'))}",
         f"agents:     {names(AGENT_NAMES)}, sb3:<model.zip>, shield:<agent> (the FMPC guarding it)",
+        "            (planner settings after smpc, smpc_fmpc or shield:<agent>: shield:sac:shield_search=2)",
         "",
         "a run writes into --out: episodes.csv (one row per episode: collisions, at-fault class, monitor",
         "violations, speed, jerk, feasibility, planner ms, ...), summary.json and summary.md (per scenario",
@@ -500,7 +501,11 @@ def _expand(named: Sequence[str], suite: Suite) -> tuple[list[str], dict[str, in
 
 
 def absolute_model(agent: str) -> str:
-    """The agent name with an ``sb3:`` model path made absolute (also inside ``shield:``)."""
+    """The agent name with an ``sb3:`` model path made absolute (also inside ``shield:``,
+    and before planner settings)."""
+    base, settings = split_settings(agent)
+    if settings:
+        return ":".join([absolute_model(base), *(f"{k}={v}" for k, v in settings.items())])
     if agent.startswith(SHIELD_PREFIX):
         return SHIELD_PREFIX + absolute_model(agent[len(SHIELD_PREFIX) :])
     if agent.startswith(SB3_PREFIX):
@@ -510,7 +515,8 @@ def absolute_model(agent: str) -> str:
 
 def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
     """Every RL agent's model exists and was trained for every scenario's env interface."""
-    inner = [a[len(SHIELD_PREFIX) :] if a.startswith(SHIELD_PREFIX) else a for a in agents]
+    bases = [split_settings(a)[0] for a in agents]
+    inner = [a[len(SHIELD_PREFIX) :] if a.startswith(SHIELD_PREFIX) else a for a in bases]
     learned = [a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
     if not learned:
         return

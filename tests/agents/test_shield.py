@@ -273,3 +273,26 @@ def test_the_shielded_sac_keeps_a_failsafe_behind_a_lane_change(search: int) -> 
     assert search == 0 or any(step["applied"] == "agent_limited" for step in log.steps)
     assert all(step["applied"] != "emergency" for step in log.steps)
     assert all(v.safe for v in log.monitor)
+
+
+def test_an_agent_name_sets_the_guards_planner_settings(tmp_path: Path) -> None:
+    """``shield:idm:shield_search=2`` is the shielded IDM with its guard's search at 2 (as a
+    family takes options), a row of its own in a run beside ``shield:idm``; a setting on an
+    agent without a planner, an unknown key or a bad value is refused, naming it."""
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane")
+    assert make_agent("shield:idm:shield_search=2", env).guard.settings.shield_search == 2
+    assert make_agent("shield:idm", env).guard.settings.shield_search == 0
+    assert make_agent("smpc_fmpc:acceptance_margin=1.5", env).settings.acceptance_margin == 1.5
+    for name, message in (("idm:shield_search=2", "only smpc, smpc_fmpc and shield:<agent>"),
+                          ("shield:idm:nosuch=1", "unknown config key 'nosuch'"),
+                          ("shield:idm:shield_search=-1", "shield_search: must be >= 0")):  # fmt: skip
+        with pytest.raises(ValueError, match=message):
+            check_agent_name(name)
+    env.close()
+    agents = "shield:idm,shield:idm:shield_search=2"
+    argv = ["--scenarios", "family:cut_in:tv_behaviour=non_reactive", "--agents", agents, "--episodes", "1",
+            "--seed", "919001", "--out", str(tmp_path), "--no-plots"]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    rows = {r["agent"]: r for r in benchmark.read_rows(tmp_path / "episodes.csv")}
+    assert set(rows) == set(agents.split(",")) and all(r["status"] == "ok" for r in rows.values())
+    assert float(rows["shield:idm"]["limited_rate"]) == 0.0 < float(rows["shield:idm:shield_search=2"]["limited_rate"])
