@@ -13,7 +13,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from agents.settings import PlannerSettings, load_agent_config
+from agents.settings import PlannerSettings, load_agent_config, parse_overrides
 from gridmpc_env._validation import deep_merge
 
 AGENT_NAMES = ("smpc", "smpc_fmpc", "idm", "ppo", "sac")
@@ -33,17 +33,11 @@ def split_settings(name: str) -> tuple[str, dict[str, Any]]:
     """``(agent, settings)`` of an agent name with planner settings after it, as a family
     takes options: ``shield:sac:shield_search=2`` is ``shield:sac`` with its guard's
     ``shield_search`` at 2 (each value read as YAML); a name without ``=`` has none."""
-    import yaml
-
     parts = name.split(":")
     k = len(parts)
     while k > 1 and "=" in parts[k - 1]:
         k -= 1
-    settings = {}
-    for part in parts[k:]:
-        key, _, value = part.partition("=")
-        settings[key] = yaml.safe_load(value) if value else None
-    return ":".join(parts[:k]), settings
+    return ":".join(parts[:k]), parse_overrides(parts[k:], f"agent '{name}':")
 
 
 def check_agent_name(name: str) -> None:

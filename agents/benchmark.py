@@ -505,7 +505,7 @@ def absolute_model(agent: str) -> str:
     and before planner settings)."""
     base, settings = split_settings(agent)
     if settings:
-        return ":".join([absolute_model(base), *(f"{k}={v}" for k, v in settings.items())])
+        return absolute_model(base) + agent[len(base) :]
     if agent.startswith(SHIELD_PREFIX):
         return SHIELD_PREFIX + absolute_model(agent[len(SHIELD_PREFIX) :])
     if agent.startswith(SB3_PREFIX):

@@ -25,6 +25,7 @@ This module never builds grids itself: the planner hands it a :class:`Scene`, wh
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -188,22 +189,25 @@ class Failsafe:
             obstacles = scene.obstacles(grids, 0)
             # ``acceptance_margin`` inside the set first, as the FMPC that certifies the SMPC:
             # a plan to its very edge (a creep up to a stopped car) leaves the next step none.
-            replan = self.solve(x0, grids.fmpc_regions, guess, obstacles, margin=self.settings.acceptance_margin)
-            if not replan.feasible and self.settings.acceptance_margin > 0:
-                replan = self.solve(x0, grids.fmpc_regions, guess, obstacles)
-            if replan.feasible:
+            replan = self._margin_first(functools.partial(self.solve, x0, grids.fmpc_regions, guess, obstacles))
+            if replan is not None and replan.feasible:
                 return replan
             if attempt == 0:
                 terminal = self.sets.terminal(x0, guess[0][-1], obstacles)
                 guess = self.braking_rollout(x0, self.settings.horizon_fmpc, terminal)
-        # The in-lane FMPC as well: first ``acceptance_margin`` inside the set. The set's
-        # stopping rows are tangents, so an end between two of them may lie up to a few
-        # decimetres past the true stopping limit, and the terminal law carries that end out
-        # of the rows a step later: the re-check refuses it (rl_hard seed 7047).
-        in_lane = self.solve_in_lane(x0, scene, 0, margin=self.settings.acceptance_margin)
-        if (in_lane is None or not in_lane.feasible) and self.settings.acceptance_margin > 0:
-            in_lane = self.solve_in_lane(x0, scene, 0)
+        # The in-lane FMPC as well. The set's stopping rows are tangents, so an end between
+        # two of them may lie up to a few decimetres past the true stopping limit, and the
+        # terminal law carries that end out of the rows a step later: the re-check refuses
+        # it (rl_hard seed 7047).
+        in_lane = self._margin_first(functools.partial(self.solve_in_lane, x0, scene, 0))
         return in_lane if in_lane is not None and in_lane.feasible else None
+
+    def _margin_first(self, solve: Callable[..., MPCSolution | None]) -> MPCSolution | None:
+        """``solve(margin=acceptance_margin)``, else (None or infeasible) ``solve(margin=0)``."""
+        found = solve(margin=self.settings.acceptance_margin)
+        if (found is None or not found.feasible) and self.settings.acceptance_margin > 0:
+            found = solve(margin=0.0)
+        return found
 
     def recheck(self, x0, scene: Scene) -> bool:
         """Whether the stored failsafe, extended by the terminal law to the FMPC's horizon,

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import contextlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -236,3 +237,24 @@ def load_agent_config(name_or_path: str | Path | None, overrides: Mapping[str, A
     if overrides:
         data = deep_merge(data, overrides)
     return PlannerSettings.from_dict(data)
+
+
+def parse_overrides(items: Sequence[str], label: str = "--set") -> dict[str, Any]:
+    """``KEY=VALUE`` strings to a dict, each VALUE read as YAML (``3e-4``, ``true``, ``[64, 64]``);
+    a ValueError, starting with ``label``, names a bad item."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{label} expects KEY=VALUE, got '{item}'")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ValueError(f"{label} {key}: '{value}' is not a valid value") from None
+        if isinstance(parsed, str):  # YAML 1.1 reads 3e-4 as a string
+            with contextlib.suppress(ValueError):
+                parsed = float(parsed)
+        out[key] = parsed
+    return out

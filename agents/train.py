@@ -15,7 +15,6 @@ Run: ``gridmpc-train --algo ppo --scenario random_two_lane --timesteps 1000000 -
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib.util
 import json
 import shlex
@@ -43,6 +42,7 @@ from agents.rl import (
     manifest_path,
     versions,
 )
+from agents.settings import parse_overrides
 from gridmpc_env.families import is_family
 from gridmpc_env.mixture import (
     EGO_MODELS,
@@ -393,26 +393,6 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                         help="continue the unfinished training at --out from its last evaluation "
                         "(NAME.state/, written at every evaluation) (default: start afresh)")  # fmt: skip
     return parser.parse_args(argv)
-
-
-def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings to a dict, each VALUE read as YAML (``3e-4``, ``true``, ``[64, 64]``)."""
-    import yaml
-
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise UserError(f"--set expects KEY=VALUE, got '{item}'")
-        try:
-            parsed = yaml.safe_load(value)
-        except yaml.YAMLError:
-            raise UserError(f"--set {key}: '{value}' is not a valid value") from None
-        if isinstance(parsed, str):  # YAML 1.1 reads 3e-4 as a string
-            with contextlib.suppress(ValueError):
-                parsed = float(parsed)
-        out[key] = parsed
-    return out
 
 
 def _validate(args: argparse.Namespace) -> Path:
