@@ -1,18 +1,22 @@
 # RL in hard traffic (issue 16): the five hard families with the thesis' TV bounds, each
 # with responsible and with non-reactive TVs; the RL baselines raw and behind the shield
-# (shield:<agent>, the FMPC's certificate, with its minimal intervention shield_search 2)
-# beside SMPC + FMPC, SMPC alone and IDM / MOBIL on the same seeded episodes.
-# Seeds 7000-7099, declared in the README before the run: apart from the failsafe
+# (shield:<agent>, the FMPC's certificate) beside SMPC + FMPC, SMPC alone and IDM / MOBIL
+# on the same seeded episodes. Each shielded agent runs twice: with the default
+# (shield_search 0: the agent's action or the failsafe) and with the minimal-intervention
+# search (shield_search 2, opt-in since affe9df).
+# Seeds 8000-8099, declared in the README before the run: apart from the failsafe
 # campaign's (4000-4999), development (from 900000), RL validation (from 100000) and RL
 # training (from 10^7). The earlier runs, on 5000-5099 (PPO only; it found the shield's
-# unchecked first step) and 6000-6099 (PPO, no SAC; the first shield_search found its
-# blended steering), have been looked at, so their seeds are development cases now
-# (docs/rl.md; their rows stay in docs/results/runs/rl_hard_5000 and rl_hard_6000).
+# unchecked first step), 6000-6099 (PPO, no SAC; the first shield_search found its
+# blended steering) and 7000-7099 (one shield:sac episode, 7047, flagged: the in-lane
+# replan solved without the acceptance margin, fixed in 1f437b4), have been looked at, so
+# their seeds are development cases now (docs/rl.md; their rows stay in
+# docs/results/runs/rl_hard_5000, rl_hard_6000 and rl_hard_7000).
 # shield:idm: the failsafe behind a rule-based driver too (IDM / MOBIL, which is at fault in
 # a few hard episodes alone).
 # Run: gridmpc-bench --suite rl_hard --out results/rl_hard
 scenarios: [family:cut_in, family:braking, family:jam_tail, family:dense, family:mixed]
-agents: [ppo, shield:ppo, sac, shield:sac, shield:idm, smpc_fmpc, smpc, idm]
+agents: [ppo, shield:ppo, shield:ppo:shield_search=2, sac, shield:sac, shield:sac:shield_search=2, shield:idm, shield:idm:shield_search=2, smpc_fmpc, smpc, idm]
 episodes: 100
-seed: 7000
+seed: 8000
 workers: 2
