@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.atomic import atomic_path
-from agents.plot_style import agent_color, agent_label
+from agents.plot_style import agent_color, agent_hatch, agent_label, agent_marker
 from agents.report import split_key
 
 BAR_METRICS = (
@@ -29,21 +30,47 @@ def _split(summary: dict[str, Any]) -> tuple[list[str], list[str]]:
     return list(dict.fromkeys(k[0] for k in keys)), list(dict.fromkeys(k[1] for k in keys))
 
 
+LEGEND_COLUMNS = 6
+"""Most legend entries per row: a row of 11 agents' names is wider than the figure."""
+
+
+def _legend_columns(labels: list[str], fig: Any) -> int:
+    """Entries per legend row that fit the figure's width (about 0.08 in per character at
+    matplotlib's default 10 pt, and 0.6 in for the marker and the gap)."""
+    entry = 0.6 + 0.08 * max((len(label) for label in labels), default=1)
+    return max(1, min(len(labels), LEGEND_COLUMNS, int(fig.get_figwidth() // entry)))
+
+
+def _legend_share(labels: list[str], fig: Any) -> float:
+    """Height of the figure, as a share, that the legend's rows below the panels need."""
+    rows = -(-max(len(labels), 1) // _legend_columns(labels, fig))
+    return min(0.4, rows * 0.3 / fig.get_figheight())
+
+
 def _wrap(scenario: str, width: int = 18) -> str:
     """A scenario name on short lines, so that neighbouring labels do not run into each
     other: a line per colon (stock ids and families carry their options after them), long
-    parts broken after an underscore."""
+    parts broken after an underscore or an option's ``=`` (not before a short value)."""
     lines = []
     for part in scenario.split(":"):
         line = ""
-        for word in part.split("_"):
-            if line and len(line) + 1 + len(word) > width:
-                lines.append(line + "_")
+        for word in re.findall(r"[^_=]+[_=]?", part):
+            if line and len(line) + len(word) > width and len(word) > 3:  # "count=3" stays whole
+                lines.append(line)
                 line = word
             else:
-                line = f"{line}_{word}" if line else word
+                line += word
         lines.append(line)
     return "\n".join(lines)
+
+
+def _tick_labels(scenarios: list[str], width: int) -> list[str]:
+    """Wrapped scenario names without the parts every one of them starts with (``family:``)."""
+    parts = [s.split(":") for s in scenarios]
+    common = 0
+    while len(scenarios) > 1 and all(len(p) > common + 1 and p[common] == parts[0][common] for p in parts):
+        common += 1
+    return [_wrap(":".join(p[common:]), width) for p in parts]
 
 
 def _interval(m: dict[str, float]) -> tuple[float, float, float]:
@@ -80,7 +107,8 @@ def bar_charts(summary: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     scenarios, agents = _split(summary)
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
+    # Wider with many scenarios: each group of bars keeps room for its label.
+    fig, axes = plt.subplots(2, 3, figsize=(max(15.0, 2.4 * len(scenarios)), 7.5))
     width = 0.8 / max(len(agents), 1)
     x = np.arange(len(scenarios))
     for ax, (metric, label, scale) in zip(axes.ravel(), BAR_METRICS, strict=True):
@@ -94,13 +122,16 @@ def bar_charts(summary: dict[str, Any], path: Path) -> None:
                 errs[0].append(down * scale)
                 errs[1].append(up * scale)
             ax.bar(x + (j - (len(agents) - 1) / 2) * width, means, width, yerr=errs, capsize=2,
-                   color=agent_color(agent), label=agent_label(agent))  # fmt: skip
-        ax.set_xticks(x, [_wrap(s, 12) for s in scenarios], fontsize=7)
+                   color=agent_color(agent), hatch=agent_hatch(agent), edgecolor="white", linewidth=0,
+                   label=agent_label(agent))  # fmt: skip
+        ax.set_xticks(x, _tick_labels(scenarios, 12), fontsize=7)
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=len(agents), frameon=False)
+    labels = [agent_label(a) for a in agents]
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=_legend_columns(labels, fig),
+               frameon=False)  # fmt: skip
     fig.suptitle("Per scenario and agent: mean and 95 % interval (rates: Wilson; others: t)")
-    fig.tight_layout(rect=(0.0, 0.05, 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, _legend_share(labels, fig), 1.0, 1.0))
     save_figure(fig, path)
 
 
@@ -123,20 +154,20 @@ def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
                 continue
             c, cd, cu = (100.0 * value for value in _interval(entry["collision"]))
             v, vd, vu = _interval(entry["mean_speed"])
-            handles[agent] = ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt="o", capsize=2,
-                                         color=agent_color(agent), label=agent_label(agent))  # fmt: skip
+            handles[agent] = ax.errorbar(c, v, xerr=[[cd], [cu]], yerr=[[vd], [vu]], fmt=agent_marker(agent),
+                                         capsize=2, color=agent_color(agent), label=agent_label(agent))  # fmt: skip
         n = max(summary[k]["episodes"] for k in summary if k.startswith(f"{scenario}/"))
-        ax.set_title(f"{_wrap(scenario)}\n({n} episodes)", fontsize=8)
+        ax.set_title(f"{_wrap(scenario, 28)}\n({n} episodes)", fontsize=8)
         ax.set(xlabel="episodes with a collision [%]", ylabel="mean speed [m/s]")
         ax.set_xlim(-3.0, max(ax.get_xlim()[1], 10.0))
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(scenarios) :]:
         ax.set_visible(False)
     # One legend for the figure: labels beside the points overlapped where agents were close.
-    fig.legend(list(handles.values()), [agent_label(a) for a in handles], loc="lower center", ncol=len(handles),
-               frameon=False)  # fmt: skip
+    labels = [agent_label(a) for a in handles]
+    fig.legend(list(handles.values()), labels, loc="lower center", ncol=_legend_columns(labels, fig), frameon=False)
     fig.suptitle("Speed against safety (up and left is better; bars: 95 % intervals, Wilson for the rate)")
-    fig.tight_layout(rect=(0.0, 0.08 / rows, 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, _legend_share(labels, fig), 1.0, 1.0))
     save_figure(fig, path)
 
 
