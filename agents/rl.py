@@ -133,14 +133,16 @@ def models_dir() -> Path:
 
 
 def baseline_path(algo: str, env: gym.Env) -> Path:
-    """The committed baseline of ``algo`` for this env: ``<algo>_<EV model>.zip`` for ours,
-    ``<algo>_stock_<n>lanes.zip`` for highway-env's stock traffic (lanes are part of the
-    interface a policy is trained for)."""
+    """The committed baseline of ``algo`` for this env: ``<algo>_<EV model>.zip`` for ours;
+    for highway-env's stock traffic ``<algo>_stock_<n>lanes.zip``, the model trained there
+    (lanes are part of its interface), where one is committed, else ``<algo>_bicycle.zip``:
+    highway-env's ego is a kinematic bicycle, and the ``road`` observation fits any lane count."""
     from gridmpc_env.stock import StockHighwayEnv
 
     base = unwrap(env)
     if isinstance(base, StockHighwayEnv):
-        return models_dir() / f"{algo}_stock_{base.lanes}lanes.zip"
+        trained_there = models_dir() / f"{algo}_stock_{base.lanes}lanes.zip"
+        return trained_there if trained_there.is_file() else models_dir() / f"{algo}_bicycle.zip"
     return models_dir() / f"{algo}_{base.config.ego.model}.zip"
 
 

@@ -1,14 +1,22 @@
 # The planner in highway-env's own traffic (issue 7): highway-v0's IDM / MOBIL vehicles,
 # at its default density and at 1.5x, on 3 and 4 lanes, through the stock adapter
 # (gridmpc_env/stock.py, configs/stock/highway.yaml). `ppo` picks models/ppo_stock_<n>lanes.zip,
-# trained on highway-fast-v0 with the same lanes (the same interface, 10x faster to simulate).
+# trained on highway-fast-v0 with the same lanes (the same interface, 10x faster to simulate);
+# `sac`, which has no model trained there, the mixture-trained models/sac_bicycle.zip
+# (highway-env's ego is a bicycle; the road observation fits any lane count), as does
+# `sb3:models/ppo_bicycle.zip` for PPO. Every RL agent raw and behind the shield, with and
+# without the search (issue 16).
+# Seeds 20000-20019, declared in the README before the run: the earlier stock runs used
+# 0-19 (their rows stay in docs/results/runs/stock and stock_rl), which have been looked at.
+# highway-env's traffic keeps no declared TV bounds: no monitor here; collisions carry the
+# stock adapter's contact classes (who hit whom).
 # Run: gridmpc-bench --suite stock_highway --out results/stock
 scenarios:
   - "highway-v0:lanes_count=3"
   - "highway-v0:lanes_count=3:vehicles_density=1.5"
   - "highway-v0:lanes_count=4"
   - "highway-v0:lanes_count=4:vehicles_density=1.5"
-agents: [smpc_fmpc, smpc, idm, ppo]
-episodes: 30
-seed: 0
+agents: [smpc_fmpc, smpc, idm, ppo, shield:ppo, shield:ppo:shield_search=2, sac, shield:sac, shield:sac:shield_search=2, sb3:models/ppo_bicycle.zip, shield:sb3:models/ppo_bicycle.zip, shield:idm]
+episodes: 20
+seed: 20000
 workers: 2

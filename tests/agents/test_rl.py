@@ -430,7 +430,8 @@ def test_the_committed_road_models_fit_every_scenario_of_every_suite_and_family(
     """Issue 16's acceptance, through the runner's own up-front check: each committed
     ``road``-observation baseline loads for every scenario of every suite and for every
     family (per EV model it draws, at its fewest and most lanes), and the mixture PPO also
-    for highway-env's stock traffic; the stock suite's ``ppo`` finds its per-lane models."""
+    for highway-env's stock traffic; there ``ppo`` finds its per-lane models and ``sac``,
+    which has none, the mixture-trained bicycle model."""
     from agents.rl import models_dir, observation_kind, read_manifest
     from gridmpc_env.families import FAMILY_PREFIX, expand_families
     from gridmpc_env.stock import is_stock
@@ -445,7 +446,13 @@ def test_the_committed_road_models_fit_every_scenario_of_every_suite_and_family(
                    for ev in ("point_mass", "bicycle"))]  # fmt: skip
     assert road == ["ppo", "sac"] and len(ours) > 20 and len(stock) == 4
     benchmark._check_models(ours, road)
-    benchmark._check_models(stock, ["ppo", "sb3:models/ppo_bicycle.zip", "sb3:models/sac_bicycle.zip"])
+    benchmark._check_models(stock, ["ppo", "sac", "sb3:models/ppo_bicycle.zip", "sb3:models/sac_bicycle.zip"])
+    from agents.rl import baseline_path
+    from gridmpc_env.registration import make_env
+
+    env = make_env(stock[0])
+    assert baseline_path("ppo", env).name.startswith("ppo_stock_")
+    assert baseline_path("sac", env).name == "sac_bicycle.zip"
 
 
 def test_every_suite_runs_its_own_agents_on_its_own_scenarios() -> None:
