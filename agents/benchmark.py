@@ -167,7 +167,7 @@ def run_job(job: Job) -> dict[str, Any]:
         return row
     if job.record and replay.is_failure(row):
         try:
-            replay.draw(log, Path(job.record), job.scenario, job.agent, job.episode)
+            replay.draw(log, Path(job.record), job.scenario, job.agent, job.episode, replay.failure_window(row))
         except Exception as err:  # a replay that cannot be drawn must not cost the row
             logging.getLogger(__name__).warning("replay of %s / %s / %d failed: %s", job.scenario, job.agent,
                                                 job.episode, err)  # fmt: skip

@@ -128,9 +128,9 @@ def velocities(logs: Sequence[EpisodeLog], path: Path) -> Path:
     return _save(fig, path)
 
 
-def animation(log: EpisodeLog, path: Path, every: int = 2) -> Path:
+def animation(log: EpisodeLog, path: Path, every: int = 2, window: tuple[float, float] | None = None) -> Path:
     """GIF in the road frame: vehicles, the SMPC plan (blue), the failsafe plan (orange)
-    and the current SMPC regions."""
+    and the current SMPC regions; only the steps in ``window`` [s] if given."""
     t, ego = log.array("time"), log.array("ego")
     fig, ax = plt.subplots(figsize=(9, 2.7))
 
@@ -157,7 +157,8 @@ def animation(log: EpisodeLog, path: Path, every: int = 2) -> Path:
                       "steps 1, 4, 7, 10 (each where the EV is planned then)", fontsize=7)  # fmt: skip
         fig.subplots_adjust(bottom=0.22)
 
-    anim = FuncAnimation(fig, draw, frames=range(0, len(t), every))
+    frames = [k for k in range(0, len(t), every) if window is None or window[0] <= t[k] <= window[1]]
+    anim = FuncAnimation(fig, draw, frames=frames or range(0, len(t), every))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.gif")
     anim.save(tmp, writer=PillowWriter(fps=max(1, int(5 / every))))

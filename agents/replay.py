@@ -2,9 +2,12 @@
 (the vehicles, the SMPC plan, the failsafe plan and the SMPC's regions, frame by frame).
 
 ``gridmpc-bench --record failures`` writes one for every episode with a collision or a
-safety-monitor violation into ``RESULTS_DIR/replays/`` while it runs; ``gridmpc-replay
-RESULTS_DIR --episode K`` re-renders any episode of a finished run. An episode is
-deterministic in its seed, so the replay is the episode the row describes.
+safety-monitor violation into ``RESULTS_DIR/replays/`` while it runs: the seconds that lead
+to the first failure (``LEAD_S`` before it to ``AFTER_S`` after), not the whole episode, so
+that a suite where raw policies fail in most episodes records in minutes, not hours.
+``gridmpc-replay RESULTS_DIR --episode K`` re-renders any episode of a finished run (the same
+window of a failed one, ``--whole`` for all of it). An episode is deterministic in its seed,
+so the replay is the episode the row describes.
 """
 
 from __future__ import annotations
@@ -19,6 +22,10 @@ from typing import Any
 REPLAYS = "replays"
 """Sub-folder of a run's --out that holds its replays."""
 RECORD_MODES = ("none", "failures")
+LEAD_S = 8.0
+"""Seconds a failure's replay shows before it: the approach and the decisions that led there."""
+AFTER_S = 2.0
+"""Seconds it shows after."""
 
 
 def replay_name(scenario: str, agent: str, episode: int) -> str:
@@ -32,11 +39,22 @@ def is_failure(row: dict[str, Any]) -> bool:
     return row.get("status") == "ok" and (_positive(row.get("collision")) or _positive(row.get("monitor_violations")))
 
 
-def draw(log: Any, folder: Path, scenario: str, agent: str, episode: int) -> Path:
-    """Write the GIF of an episode's log into ``folder``."""
+def failure_window(row: dict[str, Any]) -> tuple[float, float] | None:
+    """``(start, end)`` [s] of a failed episode's replay around its first collision or
+    monitor violation; None for an episode without one (drawn whole)."""
+    times = [t for t in (_number(row.get("collision_time")), _number(row.get("first_violation_time"))) if t >= 0]
+    if not is_failure(row) or not times:
+        return None
+    first = min(times)
+    return max(0.0, first - LEAD_S), first + AFTER_S
+
+
+def draw(log: Any, folder: Path, scenario: str, agent: str, episode: int,
+         window: tuple[float, float] | None = None) -> Path:  # fmt: skip
+    """Write the GIF of an episode's log into ``folder`` (only ``window`` [s] of it if given)."""
     from agents.figures import animation
 
-    return animation(log, folder / replay_name(scenario, agent, episode))
+    return animation(log, folder / replay_name(scenario, agent, episode), window=window)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -48,6 +66,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scenario", help="only this scenario (default: every scenario with that episode)")
     parser.add_argument("--agent", help="only this agent (default: every agent)")
     parser.add_argument("--out", help=f"folder of the GIFs (default: RUN/{REPLAYS})")
+    parser.add_argument(
+        "--whole",
+        action="store_true",
+        help="the whole episode (default for a failed one: the seconds around the failure)",
+    )
     args = parser.parse_args(argv)
     from agents import benchmark
 
@@ -66,12 +89,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         job = benchmark.Job(row["scenario"], row["agent"], int(row["episode"]), int(row["seed"]),
                             benchmark.absolute_model(row["agent"]))  # fmt: skip
         log = benchmark.episode_log(job)
-        print(draw(log, folder, job.scenario, job.agent, job.episode))
+        window = None if args.whole else failure_window(row)
+        print(draw(log, folder, job.scenario, job.agent, job.episode, window))
     return 0
 
 
 def _positive(value: Any) -> bool:
+    return _number(value) > 0
+
+
+def _number(value: Any) -> float:
+    """A CSV cell or a row's value as a float; -1 where it is empty or not a number (NaN too)."""
     try:
-        return float(value) > 0
+        number = float(value)
     except (TypeError, ValueError):
-        return False
+        return -1.0
+    return number if number == number else -1.0

@@ -300,3 +300,14 @@ def test_failures_are_recorded_and_any_episode_replays_from_its_seed(tmp_path: P
     assert redrawn.stat().st_size > 10_000 and redrawn.read_bytes() == gifs[-1].read_bytes()  # the same episode
     assert replay.main([str(tmp_path), "--episode", "7"]) == 2
     assert "no episode 7" in capsys.readouterr().err
+    # The recorded GIF shows the seconds before the first failure, --whole all of the episode.
+    from PIL import Image
+
+    start, end = replay.failure_window(rows[1])
+    assert end - start <= replay.LEAD_S + replay.AFTER_S
+    whole = tmp_path / "whole"
+    assert replay.main([str(tmp_path), "--episode", "1", "--whole", "--out", str(whole)]) == 0
+    with Image.open(gifs[-1]) as windowed, Image.open(whole / gifs[-1].name) as full:
+        frames = windowed.n_frames
+        assert abs(frames - (end - start) / (2 * 0.2)) <= 2 and full.n_frames > frames
+    assert replay.failure_window(rows[0]) is None or replay.is_failure(rows[0])
