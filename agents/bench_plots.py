@@ -34,16 +34,14 @@ LEGEND_COLUMNS = 6
 """Most legend entries per row: a row of 11 agents' names is wider than the figure."""
 
 
-def _legend_columns(labels: list[str], fig: Any) -> int:
-    """Entries per legend row that fit the figure's width (about 0.08 in per character at
-    matplotlib's default 10 pt, and 0.6 in for the marker and the gap)."""
+def _legend(fig: Any, handles: list[Any], labels: list[str]) -> float:
+    """The figure's legend below the panels, as many entries a row as fit its width (about
+    0.08 in per character at matplotlib's default 10 pt, 0.6 in for the marker and the gap);
+    returns the share of the figure's height its rows need."""
     entry = 0.6 + 0.08 * max((len(label) for label in labels), default=1)
-    return max(1, min(len(labels), LEGEND_COLUMNS, int(fig.get_figwidth() // entry)))
-
-
-def _legend_share(labels: list[str], fig: Any) -> float:
-    """Height of the figure, as a share, that the legend's rows below the panels need."""
-    rows = -(-max(len(labels), 1) // _legend_columns(labels, fig))
+    ncol = max(1, min(len(labels), LEGEND_COLUMNS, int(fig.get_figwidth() // entry)))
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False)
+    rows = -(-max(len(labels), 1) // ncol)
     return min(0.4, rows * 0.3 / fig.get_figheight())
 
 
@@ -127,11 +125,9 @@ def bar_charts(summary: dict[str, Any], path: Path) -> None:
         ax.set_xticks(x, _tick_labels(scenarios, 12), fontsize=7)
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    labels = [agent_label(a) for a in agents]
-    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=_legend_columns(labels, fig),
-               frameon=False)  # fmt: skip
+    bottom = _legend(fig, *axes[0, 0].get_legend_handles_labels())
     fig.suptitle("Per scenario and agent: mean and 95 % interval (rates: Wilson; others: t)")
-    fig.tight_layout(rect=(0.0, _legend_share(labels, fig), 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, bottom, 1.0, 1.0))
     save_figure(fig, path)
 
 
@@ -164,10 +160,9 @@ def speed_vs_collision(summary: dict[str, Any], path: Path) -> None:
     for ax in axes.ravel()[len(scenarios) :]:
         ax.set_visible(False)
     # One legend for the figure: labels beside the points overlapped where agents were close.
-    labels = [agent_label(a) for a in handles]
-    fig.legend(list(handles.values()), labels, loc="lower center", ncol=_legend_columns(labels, fig), frameon=False)
+    bottom = _legend(fig, list(handles.values()), [agent_label(a) for a in handles])
     fig.suptitle("Speed against safety (up and left is better; bars: 95 % intervals, Wilson for the rate)")
-    fig.tight_layout(rect=(0.0, _legend_share(labels, fig), 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, bottom, 1.0, 1.0))
     save_figure(fig, path)
 
 

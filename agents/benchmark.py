@@ -515,8 +515,7 @@ def absolute_model(agent: str) -> str:
 
 def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
     """Every RL agent's model exists and was trained for every scenario's env interface."""
-    bases = [split_settings(a)[0] for a in agents]
-    inner = [a[len(SHIELD_PREFIX) :] if a.startswith(SHIELD_PREFIX) else a for a in bases]
+    inner = [split_settings(a)[0].removeprefix(SHIELD_PREFIX) for a in agents]
     learned = [a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
     if not learned:
         return

@@ -25,13 +25,14 @@ def _family(agent: str) -> tuple[str, bool, bool]:
     from agents import SHIELD_PREFIX, split_settings
 
     name, settings = split_settings(agent)
-    shielded = name.startswith(SHIELD_PREFIX)
-    return (name[len(SHIELD_PREFIX) :] if shielded else name), shielded, bool(settings)
+    return name.removeprefix(SHIELD_PREFIX), name.startswith(SHIELD_PREFIX), bool(settings)
 
 
 def _lighter(color: str, share: float = _TINT) -> str:
-    rgb = [int(color[i : i + 2], 16) for i in (1, 3, 5)]
-    return "#" + "".join(f"{round(c + (255 - c) * share):02x}" for c in rgb)
+    from matplotlib.colors import to_hex, to_rgb
+
+    r, g, b = (c + (1.0 - c) * share for c in to_rgb(color))
+    return to_hex((r, g, b))
 
 
 def agent_color(agent: str) -> str:

@@ -13,6 +13,7 @@ so the replay is the episode the row describes.
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 from collections.abc import Sequence
@@ -42,7 +43,10 @@ def is_failure(row: dict[str, Any]) -> bool:
 def failure_window(row: dict[str, Any]) -> tuple[float, float] | None:
     """``(start, end)`` [s] of a failed episode's replay around its first collision or
     monitor violation; None for an episode without one (drawn whole)."""
-    times = [t for t in (_number(row.get("collision_time")), _number(row.get("first_violation_time"))) if t >= 0]
+    from agents.campaign_report import number
+
+    times = [number(row, key) for key in ("collision_time", "first_violation_time")]
+    times = [t for t in times if math.isfinite(t)]
     if not is_failure(row) or not times:
         return None
     first = min(times)
@@ -95,13 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _positive(value: Any) -> bool:
-    return _number(value) > 0
-
-
-def _number(value: Any) -> float:
-    """A CSV cell or a row's value as a float; -1 where it is empty or not a number (NaN too)."""
     try:
-        number = float(value)
+        return float(value) > 0
     except (TypeError, ValueError):
-        return -1.0
-    return number if number == number else -1.0
+        return False
