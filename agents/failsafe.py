@@ -63,8 +63,10 @@ class Scene(NamedTuple):
     """``grids(guess, offset, skip=None, smpc=False)``: grids and regions around an FMPC
     guess starting ``offset`` steps from now (0 or 1), the TV rows ``skip`` left out of the
     worst case; the SMPC's too only with ``smpc`` (the failsafe needs the FMPC's alone)."""
-    obstacles: Callable[[PlannerGrids, int], Obstacles]
-    """The terminal set's obstacles for those grids and offset."""
+    obstacles: Callable[..., Obstacles]
+    """``obstacles(grids, offset, stops_within=None)``: the terminal set's obstacles for those
+    grids and offset; ``stops_within`` [s from now], a known plan's time to a standstill,
+    bounds the window of the TVs' lateral reach (else the worst case over any plan)."""
     s_now: float
     """The EV's s at the observation [m]."""
     tvs: np.ndarray
@@ -222,7 +224,7 @@ class Failsafe:
         every occupied cell, and refusing it then leaves nothing but braking in mid-change."""
         states, inputs = self.rollout(x0, 0)
         grids = scene.grids((states, inputs), 0)
-        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0))
+        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0, self.stops_within(states, 0)))
         if self.holds_unsolved(x0, (states, inputs), terminal, grids):
             return True
         return self.settings.responsible_followers and self.holds_in_lane(x0, (states, inputs), scene, 0)
@@ -237,8 +239,14 @@ class Failsafe:
         if entry is None:
             return False
         grids = scene.grids(trajectory, offset, self.behind(scene, entry[0]))
-        terminal = self.sets.terminal(x_start, states[-1], scene.obstacles(grids, offset), s_now, margin)
+        obstacles = scene.obstacles(grids, offset, self.stops_within(states, offset))
+        terminal = self.sets.terminal(x_start, states[-1], obstacles, s_now, margin)
         return self.holds_unsolved(x_start, trajectory, terminal, grids)
+
+    def stops_within(self, states: np.ndarray, offset: int) -> float:
+        """Seconds from now until a plan of ``states`` (from ``offset`` steps from now) stands
+        still: its steps, then the terminal law's braking from its last speed."""
+        return (offset + len(states) - 1) * self.dt + float(self.model.speed(states[-1])) / self.sets.terminal_brake
 
     def holds_unsolved(self, x_start, trajectory: Trajectory, terminal: Terminal, grids: PlannerGrids) -> bool:
         """Whether a sequence not solved on this observation (stored, or reused) is a failsafe

@@ -326,9 +326,18 @@ class GridMPCAgent:
 
         any_lane_change = self.env.config.tv_model.lane_changes == "any"  # else the reach comes from the grids
 
-        def obstacles(step_grids: PlannerGrids, offset: int) -> Obstacles:
-            return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers,
-                                                lateral() if any_lane_change else None)  # fmt: skip
+        def plan_reach(stops_within: float) -> np.ndarray:
+            return self.terminal_sets.plan_reach(tvs, stops_within, lateral())
+
+        def obstacles(step_grids: PlannerGrids, offset: int, stops_within: float | None = None) -> Obstacles:
+            # stops_within: a known plan's time to a standstill. A TV that can reach the lane only
+            # after it cuts in ahead of a car at rest; the worst case over any plan (stop_window)
+            # slides with time, so a plan it certified could be refused a step later by a TV that
+            # kept its bounds (rl_hard seed 8018), while the plan's own stop comes dt nearer.
+            reach = None  # from the grids
+            if any_lane_change:
+                reach = lateral() if stops_within is None else plan_reach(stops_within)
+            return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers, reach)
 
         return Scene(grids, obstacles, float(x0[0]), tvs, phantoms)
 

@@ -25,6 +25,7 @@ convex), one QP row s_N + c_j v_N <= b_j each: a linear inner approximation of t
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -35,6 +36,7 @@ from agents.mpc import Terminal
 from agents.settings import PlannerSettings
 from gridmpc_env.grid.pipeline import PlannerGrids
 from gridmpc_env.observation import TV_COLUMN, TV_FEATURES
+from gridmpc_env.vehicles import SLOW_SPEED
 
 TERMINAL_ROWS = 8
 """Speed intervals of the piecewise-linear bound on the stopping condition (QP rows)."""
@@ -153,6 +155,20 @@ class TerminalSets:
         horizon = (self.settings.horizon_fmpc + 1) * self.dt
         v_top = min(v_now + float(self.model.u_max[0]) * horizon, self.speed_limit)
         return horizon + v_top / self.terminal_brake
+
+    def plan_reach(self, rows: np.ndarray, stops_within: float, worst: np.ndarray) -> np.ndarray:
+        """:meth:`lateral_reach` for a plan known to stand still ``stops_within`` s from now:
+        the reach within that stop and a step more, widened by the most a TV's body can stick
+        out across the road beyond its half width (turned by the largest heading its lateral
+        speed bound gives it, atan(v_d / SLOW_SPEED) as the env draws it), within ``worst``,
+        the reach over any plan (:meth:`stop_window`): it never counts a car the worst case
+        leaves out."""
+        own = self.lateral_reach(rows, stops_within + self.dt)
+        length, width = (rows[:, TV_COLUMN[k]].astype(float) for k in ("length", "width"))
+        heading = math.atan(max(abs(self.lateral[2]), abs(self.lateral[3])) / SLOW_SPEED)
+        overhang = length / 2 * math.sin(heading) + width / 2 * math.cos(heading) - width / 2
+        low, high = np.maximum(own[:, 0] - overhang, worst[:, 0]), np.minimum(own[:, 1] + overhang, worst[:, 1])
+        return np.stack([low, high], axis=1)
 
     def lateral_reach(self, rows: np.ndarray, t: float) -> np.ndarray:
         """(d_min, d_max) every TV centre can reach within t [s] by its lateral acceleration

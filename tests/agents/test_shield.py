@@ -275,6 +275,27 @@ def test_the_shielded_sac_keeps_a_failsafe_behind_a_lane_change(search: int) -> 
     assert all(v.safe for v in log.monitor)
 
 
+def test_a_stored_failsafe_keeps_its_certificate_while_a_slow_queue_two_lanes_over_falls_behind() -> None:
+    """rl_hard's declared seed 8018 (now a development case): the shielded SAC accelerates in
+    the right lane past a braking queue two lanes over. The terminal set counts a TV ahead
+    that can reach the EV's lane before the EV stands still; that window was the worst case
+    over any plan from now, which slides a step further with every step. A queued car the
+    certificate of step 58 rightly left out (it reaches the lane only after the certified
+    braking has stopped the EV) was counted at step 59, the stored failsafe had to end ahead
+    of it, and 12 steps braked uncertified. A known plan (the re-check, a reused tail) is now
+    asked about its own stop and a step more, which comes a step nearer each step (with the
+    TV's body turned by its lateral speed bound): no emergency, no violation."""
+    from gridmpc_env.families import load_family, parse_family
+
+    scenario = "family:braking:tv_behaviour=non_reactive"
+    family, options = load_family(scenario), parse_family(scenario)
+    overrides = family.sample(8018, options.behaviour, options.bounds)
+    log = run_episode(family.base, "shield:sac", 8018, agent_config={"shield_search": 2}, env_config=overrides)
+    assert sum(step["applied"] in ("agent", "agent_limited") for step in log.steps) > len(log.steps) / 2  # the premise
+    assert all(step["applied"] != "emergency" for step in log.steps)
+    assert all(v.safe for v in log.monitor) and not log.crashed
+
+
 def test_an_agent_name_sets_the_guards_planner_settings(tmp_path: Path) -> None:
     """``shield:idm:shield_search=2`` is the shielded IDM with its guard's search at 2 (as a
     family takes options), a row of its own in a run beside ``shield:idm``; a setting on an

@@ -333,3 +333,47 @@ def test_in_stock_traffic_the_speed_governor_makes_the_ev_follow_instead_of_pump
         assert figures[smooth]["rms_jerk"] < 0.5 * figures["thesis"]["rms_jerk"]
         assert figures[smooth]["failsafe_rate"] < figures["thesis"]["failsafe_rate"]
         assert figures[smooth]["uncertified_steps"] == 0
+
+
+def test_a_plans_reach_drops_no_car_the_monitors_turned_body_brings_into_the_band_before_the_stop() -> None:
+    """A plan known to stop T s from now is asked only about TVs that reach its lane before
+    T (``plan_reach``), not within the worst case over any plan. The monitor's TV body turns
+    with its lateral speed (up to half its diagonal across the road when slow): for random
+    TVs in the lane beside, every one that the monitor's closed-form reach and body
+    (gridmpc_env.safety.reach with the env's true TV bounds, no planner code) bring into the
+    EV's band before T, and that the worst case counts, the plan's reach counts too; and it
+    leaves out cars the worst case counts (the premise)."""
+    from gridmpc_env.safety import reach
+    from gridmpc_env.vehicles import SLOW_SPEED
+
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config={"traffic": None, "tvs": []})
+    env.reset(seed=0)
+    sets = make_agent("smpc_fmpc", env, {"cut_in_margin": 0.0}).terminal_sets  # no margin to hide in
+    tv = env.unwrapped.actual_tv_dynamics
+    long = (float(tv.u_min[0]), float(tv.u_max[0]), float(tv.v_min[0]), float(tv.v_max[0]))
+    lat = (float(tv.u_min[1]), float(tv.u_max[1]), float(tv.v_min[1]), float(tv.v_max[1]))
+    rng = np.random.default_rng(5)
+    centre, half_ev = 5.25, env.unwrapped.config.ego.width / 2  # the EV in the left lane
+    t = np.linspace(0.0, 8.0, 801)
+    worst_only = missed = 0
+    for _ in range(400):
+        d, vd, v, stop = rng.uniform(0.5, 3.5), rng.uniform(-1.0, 1.0), rng.uniform(0.0, 6.0), rng.uniform(0.5, 4.0)
+        tvs = _tv_rows((150.0, v, d))
+        tvs[0, TV_COLUMN["v_d"]] = vd
+        _, _, v_lo, _ = reach.bounds(np.array([150.0]), np.array([v]), t, *long)
+        _, d_hi, vd_lo, vd_hi = reach.bounds(np.array([d]), np.array([vd]), t, *lat)
+        theta = np.arctan(np.maximum(np.abs(vd_lo), np.abs(vd_hi)) / np.maximum(v_lo, SLOW_SPEED))
+        half_d = 2.5 * np.sin(theta) + 1.0 * np.cos(theta)  # the monitor's 5 x 2 m body, turned
+        enters = bool(((d_hi + half_d > centre - half_ev) & (t < stop)).any())
+        worst = sets.lateral_reach(tvs, sets.stop_window(20.0))
+
+        def counted(lateral: np.ndarray, tvs: np.ndarray = tvs) -> bool:
+            scene = Obstacles(tvs, np.array([[160.0, 180.0]]), lateral, 1, np.zeros(1, dtype=bool))
+            return bool(sets.relevant_ahead(100.0, centre, scene)[0])
+
+        by_worst, by_plan = counted(worst), counted(sets.plan_reach(tvs, stop, worst))
+        assert by_worst or not by_plan  # never a car the worst case leaves out
+        missed += enters and by_worst and not by_plan
+        worst_only += by_worst and not by_plan
+    assert missed == 0
+    assert worst_only > 10  # the premise: the plan's own stop leaves cars out
