@@ -326,9 +326,6 @@ class GridMPCAgent:
 
         any_lane_change = self.env.config.tv_model.lane_changes == "any"  # else the reach comes from the grids
 
-        def plan_reach(stops_within: float) -> np.ndarray:
-            return self.terminal_sets.plan_reach(tvs, stops_within, lateral())
-
         def obstacles(step_grids: PlannerGrids, offset: int, stops_within: float | None = None) -> Obstacles:
             # stops_within: a known plan's time to a standstill. A TV that can reach the lane only
             # after it cuts in ahead of a car at rest; the worst case over any plan (stop_window)
@@ -336,7 +333,9 @@ class GridMPCAgent:
             # kept its bounds (rl_hard seed 8018), while the plan's own stop comes dt nearer.
             reach = None  # from the grids
             if any_lane_change:
-                reach = lateral() if stops_within is None else plan_reach(stops_within)
+                reach = lateral()
+                if stops_within is not None:
+                    reach = self.terminal_sets.plan_reach(tvs, stops_within, reach)
             return self.terminal_sets.obstacles(tvs, step_grids, offset, float(x0[0]), v_now, self.overtakers, reach)
 
         return Scene(grids, obstacles, float(x0[0]), tvs, phantoms)
