@@ -31,6 +31,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.envs.registration import load_env_creator
+from highway_env import utils as hw_utils
 
 from gridmpc_env._validation import ConfigError, build, check, deep_merge
 from gridmpc_env.actions import validate_action
@@ -213,7 +214,25 @@ class _Body(_View):
         self.diagonal = float(vehicle.diagonal)
 
     def polygon(self) -> np.ndarray:
-        return np.asarray(self.vehicle.polygon())
+        """The rectangle at this view's pose, closed (highway-env's ``RoadObject.polygon``; the
+        vehicle may have moved on since the view was taken)."""
+        half = np.array([self.vehicle.LENGTH, self.vehicle.WIDTH]) / 2
+        corners = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]]) * half
+        c, s = np.cos(self.heading), np.sin(self.heading)
+        return corners @ np.array([[c, s], [-s, c]]) + self.position
+
+
+def impact(ego: _Body, tvs: list[_Body], dt: float) -> int | None:
+    """Index of the first TV that highway-env's own test says the EV would meet within dt at
+    constant velocity (``will_intersect`` of ``RoadObject.handle_collisions``, from the views
+    of a sub-step): highway-env then pushes the two apart and flags the crash a sub-step
+    later, so the bodies may never overlap at a sub-step; None if there is none."""
+    for index, tv in enumerate(tvs):
+        if np.linalg.norm(tv.position - ego.position) > (tv.diagonal + ego.diagonal) / 2 + ego.speed * dt:
+            continue  # highway-env's own spherical pre-check
+        if hw_utils.are_polygons_intersecting(ego.polygon(), tv.polygon(), ego.velocity * dt, tv.velocity * dt)[1]:
+            return index
+    return None
 
 
 def stock_settings() -> dict[str, Any]:
@@ -373,6 +392,8 @@ class StockHighwayEnv(GridMPCHighwayEnv):
             self._before = (ego, tvs)
             self.contacts.measure(self._clock, ego, tvs)
             hit = touching(ego, tvs) if self.contact is None and self.ego.crashed else None
+            if hit is None and self.contact is None and self.ego.crashed:
+                hit = impact(ego_before, tvs_before, dt)  # flagged by highway-env's push apart
             if hit is not None:  # (highway-env's crash flag; the car it ran into, by our env's test)
                 before = (pose(ego_before), pose(tvs_before[hit]))
                 self.contact = self.contacts.classify(self._clock, ego, tvs[hit], hit, before)

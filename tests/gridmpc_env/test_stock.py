@@ -152,11 +152,13 @@ def test_the_adapter_pays_our_reward_and_keeps_highway_envs_in_the_info() -> Non
     assert info["v_s"] == pytest.approx(float(base.ego.speed), rel=1e-3)  # straight, no steering
 
 
-def _staged(offset: float, tv_speed: float, ev_speed: float, tv_y: float) -> tuple[object, StockHighwayEnv]:
-    """highway-fast-v0 with 3 lanes and one TV, the EV in the middle lane (highway-env's y =
-    4) at ``ev_speed``, the TV ``offset`` ahead at highway-env's ``tv_y``, driving at
+def _staged(
+    offset: float, tv_speed: float, ev_speed: float, tv_y: float, stock_id: str = "highway-fast-v0"
+) -> tuple[object, StockHighwayEnv]:
+    """``stock_id`` with 3 lanes and one TV, the EV in the middle lane (highway-env's y = 4)
+    at ``ev_speed``, the TV ``offset`` ahead at highway-env's ``tv_y``, driving at
     ``tv_speed`` (its IDM target too)."""
-    env = make_env("highway-fast-v0:lanes_count=3:vehicles_count=1")
+    env = make_env(f"{stock_id}:lanes_count=3:vehicles_count=1")
     base = unwrap(env)
     env.reset(seed=0)
     network, ego, tv = base.road.network, base.ego, base.tvs[0]
@@ -212,3 +214,34 @@ def test_a_braked_ev_stops_and_does_not_roll_backwards(stock_id: str) -> None:
     assert float(base.ego.speed) == 0.0 and np.all(np.diff(x) >= 0.0)
     sub_step = 1.0 / base.config.simulation_frequency  # highway-env's explicit Euler: one sub-step's travel off
     assert x[-1] - x[0] == pytest.approx(2.0**2 / (2 * 8.0), abs=2.0 * sub_step)  # v^2 / 2a
+
+
+def _impact_staged() -> tuple[object, StockHighwayEnv]:
+    """highway-v0: the EV at 28.9 m/s, turned 0.05 rad, 0.3 m behind a 19.7 m/s car a
+    sub-step from now (the pose of a crash of the declared stock run, seed 20000)."""
+    env, base = _staged(0.0, 19.68, 28.9, 4.0, "highway-v0")
+    ego, tv = base.ego, base.tvs[0]
+    x, sub_step = float(ego.position[0]), 1.0 / base.config.simulation_frequency
+    ego.position, ego.heading = np.array([x - 28.9 * sub_step, 4.0]), -0.05
+    tv.position = np.array([x + 5.3 - 19.68 * sub_step, 4.0])
+    return env, base
+
+
+def test_a_crash_highway_env_flags_by_its_push_apart_is_classified(monkeypatch: pytest.MonkeyPatch) -> None:
+    """highway-env flags a crash when two rectangles would meet within a sub-step at constant
+    velocity: it pushes the two apart and sets the flag a sub-step later, so the bodies may
+    not overlap when the flag is set. The adapter then takes the car from highway-env's own
+    test on the sub-step before (36 of the 162 collisions of the declared stock run on seeds
+    20000-20019 had no class before)."""
+    from gridmpc_env import stock
+
+    with monkeypatch.context() as patch:  # the premise: without it, no car is found
+        patch.setattr(stock, "impact", lambda *_: None)
+        env, base = _impact_staged()
+        *_, terminated, _, info = env.step(np.array([0.0, 0.0]))  # type: ignore[attr-defined]
+        assert terminated and base.ego.crashed and info["contact"] is None
+    env, base = _impact_staged()
+    *_, terminated, _, info = env.step(np.array([0.0, 0.0]))  # type: ignore[attr-defined]
+    assert terminated and info["crashed"] and base.ego.crashed
+    contact = info["contact"]
+    assert (contact["tv"], contact["kind"], contact["at_fault"]) == (0, "rear_end", True)
