@@ -418,7 +418,8 @@ def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_
 
 def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> None:
     """Counts are the sums over the suite's scenarios, speeds the episode-weighted means;
-    a figure the suite cannot give (stock traffic: fault, monitor) is '-'."""
+    a figure the suite cannot give (stock traffic: the monitor; before the contact classes,
+    the fault) is '-'."""
     script = _script("rl_comparison")
     default, stock = ROOT / "docs/results/runs/default", ROOT / "docs/results/runs/stock"
     out = tmp_path / "cmp.md"
@@ -434,7 +435,10 @@ def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> 
     speed = sum(m * n for m, n in speeds) / sum(n for _, n in speeds)
     ppo = rows[1]
     assert ppo[2] == str(episodes) and ppo[4] == f"{collisions}/{episodes}" and ppo[7] == f"{speed:.2f}"
-    assert rows[2][5] == rows[2][6] == "-"  # stock traffic: no fault, no monitor
+    assert rows[2][5] == "0/80" and rows[2][6] == "-"  # stock traffic: contact classes, no monitor
+    old_stock = ROOT / "docs/results/runs/stock_0"  # a run before the stock adapter's contact classes
+    assert script.main([f"stock={old_stock}", "--agents", "smpc_fmpc", "--markdown", str(out)]) == 0
+    assert [cell.strip() for cell in out.read_text().splitlines()[2].split("|")[1:-1]][5:7] == ["-", "-"]
     with pytest.raises(SystemExit):
         script.main(["default", "--markdown", str(out)])
     with pytest.raises(SystemExit):  # the same cells twice
