@@ -216,10 +216,8 @@ class _Body(_View):
     def polygon(self) -> np.ndarray:
         """The rectangle at this view's pose, closed (highway-env's ``RoadObject.polygon``; the
         vehicle may have moved on since the view was taken)."""
-        half = np.array([self.vehicle.LENGTH, self.vehicle.WIDTH]) / 2
-        corners = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]]) * half
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        return corners @ np.array([[c, s], [-s, c]]) + self.position
+        corners = hw_utils.rect_corners(self.position, self.vehicle.LENGTH, self.vehicle.WIDTH, self.heading)
+        return np.vstack([*corners, corners[0]])
 
 
 def impact(ego: _Body, tvs: list[_Body], dt: float) -> int | None:
@@ -391,12 +389,13 @@ class StockHighwayEnv(GridMPCHighwayEnv):
             (ego, tvs), (ego_before, tvs_before) = self._bodies(), self._before
             self._before = (ego, tvs)
             self.contacts.measure(self._clock, ego, tvs)
-            hit = touching(ego, tvs) if self.contact is None and self.ego.crashed else None
-            if hit is None and self.contact is None and self.ego.crashed:
-                hit = impact(ego_before, tvs_before, dt)  # flagged by highway-env's push apart
-            if hit is not None:  # (highway-env's crash flag; the car it ran into, by our env's test)
-                before = (pose(ego_before), pose(tvs_before[hit]))
-                self.contact = self.contacts.classify(self._clock, ego, tvs[hit], hit, before)
+            if self.contact is None and self.ego.crashed:  # highway-env's crash flag: which car, by our env's test
+                hit = touching(ego, tvs)
+                if hit is None:  # flagged by highway-env's push apart, before the bodies overlapped
+                    hit = impact(ego_before, tvs_before, dt)
+                if hit is not None:
+                    before = (pose(ego_before), pose(tvs_before[hit]))
+                    self.contact = self.contacts.classify(self._clock, ego, tvs[hit], hit, before)
 
         self._highway.road.step = watched
         self._clock = 0.0
