@@ -9,21 +9,24 @@ they agree exactly; a budget shorter than the original's reproduces its prefix e
 too, since no hyperparameter follows a schedule over the budget.
 
 Usage: ``python scripts/reproduce_training.py models/runs/ppo_point_mass_seed0.json
-[more manifests] [--timesteps 100000] [--markdown FILE.md]``; exit 1 if any differs.
+[more manifests] [--timesteps 100000] [--jobs 2] [--markdown FILE.md]``; exit 1 if any
+differs, 2 if a retraining fails. Each retraining is its own ``gridmpc-train`` process
+(one torch thread, as the original), so ``--jobs N`` (N at a time, one core each) gives the
+same histories as one at a time.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
+import subprocess
 import sys
 import tempfile
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from agents import train
 from agents.atomic import write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,26 +81,42 @@ def markdown(results: dict[str, list[dict]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def retrain(path: Path, timesteps: int, scratch: Path) -> list[dict] | None:
+    """Rerun ``path``'s command up to ``timesteps`` (0: its first evaluation) into
+    ``scratch`` (log beside it); the comparison with its history, None if the training failed."""
+    manifest = json.loads(path.read_text())
+    history = manifest["eval"]["history"]
+    timesteps = timesteps or history[0]["timesteps"]
+    out = scratch / path.with_suffix(".zip").name
+    argv = [sys.executable, "-m", "agents.train", *retrain_argv(manifest["command"], timesteps, out)]
+    with open(out.with_suffix(".log"), "w") as log:  # the commands name their paths from the project root
+        if subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT) != 0:
+            print(out.with_suffix(".log").read_text()[-2000:], file=sys.stderr)
+            return None
+    again = json.loads(out.with_suffix(".json").read_text())["eval"]["history"]
+    return compare(history, again, timesteps)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("manifests", type=Path, nargs="+")
     parser.add_argument("--timesteps", type=int, default=0, help="budget of the rerun (default: first evaluation)")
+    parser.add_argument("--jobs", type=int, default=1, help="retrainings at a time, one process each (default: 1)")
     parser.add_argument("--markdown", type=Path)
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     manifests = [path.resolve() for path in args.manifests]
-    os.chdir(ROOT)  # the commands name their paths from the project root
-    results: dict[str, list[dict]] = {}
-    with tempfile.TemporaryDirectory() as scratch:
-        for path in manifests:
-            manifest = json.loads(path.read_text())
-            history = manifest["eval"]["history"]
-            timesteps = args.timesteps or history[0]["timesteps"]
-            out = Path(scratch) / path.with_suffix(".zip").name
-            if train.main(retrain_argv(manifest["command"], timesteps, out)) != 0:
-                print(f"error: retraining {path} failed", file=sys.stderr)
-                return 2
-            again = json.loads(out.with_suffix(".json").read_text())["eval"]["history"]
-            results[path.stem] = compare(history, again, timesteps)
+    stems = [path.stem for path in manifests]
+    if len(set(stems)) != len(stems):
+        parser.error(f"two manifests share a name (their reruns would overwrite each other): {stems}")
+    with tempfile.TemporaryDirectory() as scratch, ThreadPoolExecutor(args.jobs) as pool:
+        compared = list(pool.map(lambda path: retrain(path, args.timesteps, Path(scratch)), manifests))
+    failed = [str(path) for path, rows in zip(manifests, compared, strict=True) if rows is None]
+    if failed:
+        print(f"error: retraining {', '.join(failed)} failed", file=sys.stderr)
+        return 2
+    results = {stem: rows for stem, rows in zip(stems, compared, strict=True) if rows is not None}
     text = markdown(results)
     if args.markdown:
         write_text_atomic(args.markdown, text)

@@ -410,6 +410,14 @@ def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_
     assert script.main([str(out.with_suffix(".json")), "--timesteps", "128", "--markdown", str(page)]) == 0
     rows = [line for line in page.read_text().splitlines() if line.startswith("| ppo_tiny |")]
     assert len(rows) == 2 and all(row.endswith("| yes |") for row in rows)  # evaluations at 64 and 128 steps
+    twin = tmp_path / "twin" / "ppo_tiny_b.json"  # the same run under another name: two retrainings at once
+    twin.parent.mkdir()
+    twin.write_text(out.with_suffix(".json").read_text())
+    together = tmp_path / "together.md"
+    argv = [str(out.with_suffix(".json")), str(twin), "--timesteps", "128", "--jobs", "2", "--markdown", str(together)]
+    assert script.main(argv) == 0
+    assert together.read_text() == page.read_text() + page.read_text().split("|---|\n", 1)[1].replace(
+        "| ppo_tiny |", "| ppo_tiny_b |")  # fmt: skip
     manifest = json.loads(out.with_suffix(".json").read_text())
     manifest["command"] = manifest["command"].replace("--seed 5", "--seed 6")  # another seed: another history
     out.with_suffix(".json").write_text(json.dumps(manifest))
