@@ -2,9 +2,11 @@
 
 Writes ``episodes.csv`` (one row per episode, rewritten atomically after each episode,
 so an interrupted run keeps what it finished and ``--resume`` continues without
-repeating it), ``summary.json`` and ``summary.md`` (mean and 95 % confidence interval
-of every metric per scenario x agent). An episode that raises is recorded with status
-``error`` and its message, never dropped.
+repeating it), ``run.json`` (what produced it: command, commit, versions, the learned
+agents' model files and their SHA-256, :mod:`agents.provenance`), ``summary.json`` and
+``summary.md`` (mean and 95 % confidence interval of every metric per scenario x
+agent). An episode that raises is recorded with status ``error`` and its message, never
+dropped.
 
 Run: ``gridmpc-bench --scenarios thesis_linear_lk,random_two_lane --agents smpc,smpc_fmpc,idm
 --episodes 5 --seed 0 --out results/bench [--workers 2] [--resume]``.
@@ -28,7 +30,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from agents import AGENT_NAMES, SB3_PREFIX, SHIELD_PREFIX, check_agent_name, replay, split_settings
+from agents import AGENT_NAMES, SB3_PREFIX, SHIELD_PREFIX, check_agent_name, provenance, replay, split_settings
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
 from agents.episode import run_episode
@@ -270,9 +272,12 @@ def run(
     scenarios: Sequence[str], agents: Sequence[str], episodes: int | Mapping[str, int], seed: int, out: Path,
     workers: int = 1,
     resume: bool = False, progress: bool | str = False, executor: str = "local", ray_address: str | None = None,
-    plots: bool = True, record: str = "none",
+    plots: bool = True, record: str = "none", provenance_entry: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Run (or resume) the benchmark and write its files; returns all rows.
+
+    ``provenance_entry`` (:func:`agents.provenance.entry`) goes into ``run.json`` once the
+    run is accepted (a refused ``--resume`` leaves the folder as it was).
 
     ``record``: ``"failures"`` draws every episode with a collision or a monitor violation
     as a GIF into ``out/replays`` (:mod:`agents.replay`).
@@ -305,6 +310,8 @@ def run(
     jobs = [j for j in planned if (j.scenario, j.agent, j.episode) not in done]
     bar = make_progress(len(jobs), progress in (True, "bar")) if progress and jobs else None
     out.mkdir(parents=True, exist_ok=True)
+    if provenance_entry is not None:
+        provenance.record(out, provenance_entry, resume)
     try:
         with journal.open("a") as log:
             for n, row in enumerate(_execute(jobs, workers, executor, ray_address), start=1):
@@ -432,7 +439,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
+def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path, dict[str, list[Path]]]:
     suite = load_suite(args.suite) if args.suite else Suite()
     split = lambda text: [x.strip() for x in text.split(",") if x.strip()]  # noqa: E731
     named = split(args.scenarios) if args.scenarios else list(suite.scenarios)
@@ -461,7 +468,7 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
     for scenario in scenarios:
         if not is_family(scenario):
             check_scenario(scenario)  # a ConfigError (a ValueError: exit 2) names the problem
-    _check_models(scenarios, agents)
+    models = _check_models(scenarios, agents)
     out = Path(args.out)
     check_output(out, args.resume, args.overwrite)
     try:
@@ -471,7 +478,7 @@ def _validate(args: argparse.Namespace) -> tuple[list[str], list[str], Path]:
         probe.unlink()
     except OSError as err:
         raise UserError(f"cannot write to output folder '{out}': {err.strerror}") from None
-    return scenarios, agents, out
+    return scenarios, agents, out, models
 
 
 RESULT_FILES = ("episodes.csv", JOURNAL, "summary.json")
@@ -513,12 +520,14 @@ def absolute_model(agent: str) -> str:
     return agent
 
 
-def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
-    """Every RL agent's model exists and was trained for every scenario's env interface."""
+def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> dict[str, list[Path]]:
+    """Every RL agent's model exists and was trained for every scenario's env interface;
+    returns, per learned agent (``shield:`` and settings stripped), the models it will run."""
     inner = [split_settings(a)[0].removeprefix(SHIELD_PREFIX) for a in agents]
-    learned = [a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")]
+    learned = list(dict.fromkeys(a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")))
+    used: dict[str, set[Path]] = {agent: set() for agent in learned}
     if not learned:
-        return
+        return {}
     from agents.onnx_policy import OnnxAgent
     from agents.rl import ModelError, SB3Agent, baseline_path
 
@@ -537,12 +546,16 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> None:
             for agent in learned:
                 try:  # each checks the manifest's digest, then the loaded model's spaces
                     if agent.startswith(SB3_PREFIX):
-                        SB3Agent(Path(agent[len(SB3_PREFIX) :]).expanduser(), env)
+                        model = Path(agent[len(SB3_PREFIX) :]).expanduser()
+                        SB3Agent(model, env)
                     else:
-                        OnnxAgent(baseline_path(agent, env), env)
+                        model = baseline_path(agent, env)
+                        OnnxAgent(model, env)
                 except ModelError as err:
                     raise UserError(f"agent '{agent}' on scenario '{scenario}'{where}: {err}") from None
+                used[agent].add(model.resolve())
             env.close()
+    return {agent: sorted(paths) for agent, paths in used.items()}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -553,21 +566,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         return report.main(argv[1:])
     args = _parse(argv)
     try:
-        scenarios, agents, out = _validate(args)
+        scenarios, agents, out, models = _validate(args)
     except (UserError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    settings = {"seed": args.seed, "scenarios": scenarios, "agents": agents, "episodes": args.episodes,
+                "workers": args.workers, "executor": args.executor}  # fmt: skip
     try:
         rows = run(
             scenarios, agents, args.episodes, args.seed, out, args.workers, args.resume,
             "bar" if sys.stderr.isatty() else "lines",
             args.executor, args.ray_address, plots=not args.no_plots, record=args.record,
+            provenance_entry=provenance.entry(argv, settings, models),
         )  # fmt: skip
     except UserError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     errors = sum(r["status"] != "ok" for r in rows)
-    written = "episodes.csv, summary.json, summary.md, results.md" + ("" if args.no_plots else ", plots/")
+    written = "episodes.csv, run.json, summary.json, summary.md, results.md" + ("" if args.no_plots else ", plots/")
     print(f"{len(rows)} episodes ({errors} errors) in {out}: {written}")
     return 0
 

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from agents import benchmark
+from agents import benchmark, provenance
+from agents.rl import models_dir
 from gridmpc_env.safety import KINDS
 
 ARGS = ["--scenarios", "thesis_linear_lk", "--agents", "smpc_fmpc,idm", "--episodes", "2", "--seed", "3"]
@@ -60,9 +61,36 @@ def test_resume_with_another_seed_is_refused(tmp_path: Path, capsys) -> None:
     argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "1", "--out", str(tmp_path)]
     assert benchmark.main(argv) == 0
     before = (tmp_path / "episodes.csv").read_text()
+    record = (tmp_path / "run.json").read_text()
     assert benchmark.main([*argv, "--resume", "--seed", "5"]) == 2
     assert "has thesis_linear_lk / idm episode 0 with seed 0, this run would use 5" in capsys.readouterr().err
     assert (tmp_path / "episodes.csv").read_text() == before  # nothing lost
+    assert (tmp_path / "run.json").read_text() == record  # the refused invocation is not recorded
+
+
+def test_run_json_names_the_code_and_the_model_files_that_ran(tmp_path: Path) -> None:
+    """Each invocation is recorded, a resume after the first; a learned agent's model files
+    with their SHA-256, which agree with the ONNX hash its manifest recorded at export."""
+    pytest.importorskip("onnxruntime")
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm,shield:sac", "--episodes", "1", "--no-plots",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    assert benchmark.main([*argv[:5], "2", *argv[6:], "--resume"]) == 0
+    first, again = json.loads((tmp_path / "run.json").read_text())["invocations"]
+    assert first["command"].startswith("gridmpc-bench --scenarios thesis_linear_lk --agents idm,shield:sac")
+    assert (first["seed"], first["agents"], first["episodes"]) == (0, ["idm", "shield:sac"], 1)
+    assert again["episodes"] == 2 and again["command"].endswith("--resume")
+    assert first["packages"]["highway-env"] and first["python"]
+    if (provenance.ROOT / ".git").exists():  # the code ran from a checkout: its commit (else an installed package)
+        assert len(first["git"]["commit"]) == 40
+    else:
+        assert first["git"] is None
+    (model,) = first["models"]["sac"]  # the point-mass SAC behind the shield: the model is named by its inner agent
+    assert model["model"] == "models/sac_point_mass.zip"
+    manifest = json.loads((models_dir() / "sac_point_mass.json").read_text())
+    assert model["sha256"]["sac_point_mass.onnx"] == manifest["onnx"]["sha256"]
+    assert model["trained_by"] == manifest["command"] and model["selected"] == manifest["selected_from"]["chosen"]
+    assert "idm" not in first["models"]
 
 
 def test_an_out_folder_with_results_is_refused_unless_resumed_or_overwritten(tmp_path: Path, capsys) -> None:
