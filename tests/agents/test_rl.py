@@ -168,6 +168,20 @@ def _env_of(manifest: dict) -> gym.Env:
     return make_env(family.base, overrides)
 
 
+def test_models_readme_gives_each_committed_models_training_command() -> None:
+    """The retraining commands of models/README.md are the committed manifests' (a
+    ``--resume`` aside; the README may add flags after them): a new selection must update
+    them."""
+    import shlex
+
+    readme = (Path(__file__).parents[2] / "models" / "README.md").read_text()
+    documented = [shlex.split(line) for line in readme.splitlines() if line.startswith("gridmpc-train ")]
+    for model in COMMITTED:
+        command = json.loads(model.with_suffix(".json").read_text())["command"]
+        argv = [a for a in shlex.split(command) if a != "--resume"]
+        assert any(doc[: len(argv)] == argv for doc in documented), f"models/README.md lacks {shlex.join(argv)}"
+
+
 @pytest.mark.parametrize("model", COMMITTED, ids=[p.stem for p in COMMITTED])
 def test_each_onnx_policy_gives_the_torch_policys_action(model: Path) -> None:
     """The committed ONNX export against SB3's own deterministic predict, on 1000
