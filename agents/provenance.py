@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.atomic import write_text_atomic
+from agents.rl import models_dir
 
 RUN_FILE = "run.json"
 PACKAGES = ("gridmpc", "highway-env", "gymnasium", "numpy", "scipy", "casadi", "osqp", "onnxruntime",
@@ -63,13 +64,11 @@ def git_state(root: Path = ROOT) -> dict[str, Any] | None:
 
 def model_record(model: Path) -> dict[str, Any]:
     """A model's files (name -> SHA-256) and the training its manifest records."""
-    files = {}
+    files = {}  # what ran is the .onnx (ppo / sac) or the .zip (sb3:); the .json carries the training
     for suffix in MODEL_SUFFIXES:
         path = model.with_suffix(suffix)
         if path.is_file():
             files[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
-    from agents.rl import models_dir
-
     committed = models_dir().resolve()
     if model.is_relative_to(committed):  # a committed baseline, in a checkout or installed
         shown = Path("models") / model.relative_to(committed)
