@@ -477,3 +477,22 @@ def test_shield_ab_drives_the_same_episodes_under_each_setting(tmp_path: Path) -
     assert out.read_text().count("| `shield_search=0` | 1 |") == 1
     with pytest.raises(SystemExit, match="is not KEY=VALUE"):
         ab.parse_variant("shield_search")
+
+
+def test_sync_results_puts_each_files_table_into_the_pages_that_quote_it(tmp_path: Path) -> None:
+    script = _script("sync_results")
+    (tmp_path / "docs" / "results").mkdir(parents=True)
+    (tmp_path / "docs" / "results" / "t.md").write_text("| a |\n|---|\n| 2 |\n")
+    page = "# Results\n\n<!-- results: docs/results/t.md -->\n| a |\n|---|\n| 1 |\n<!-- /results -->\n\nAfter.\n"
+    (tmp_path / "README.md").write_text(page)
+    (tmp_path / "docs" / "other.md").write_text("no block\n")
+    assert script.main(["--check"], root=tmp_path) == 1
+    assert (tmp_path / "README.md").read_text() == page  # --check changes nothing
+    assert script.main([], root=tmp_path) == 0
+    assert (tmp_path / "README.md").read_text() == page.replace("| 1 |", "| 2 |")
+    assert script.main(["--check"], root=tmp_path) == 0
+    assert (tmp_path / "docs" / "other.md").read_text() == "no block\n"
+
+
+def test_the_committed_pages_quote_their_tables_as_sync_results_writes_them() -> None:
+    assert _script("sync_results").main(["--check"]) == 0
