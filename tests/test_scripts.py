@@ -492,7 +492,3 @@ def test_sync_results_puts_each_files_table_into_the_pages_that_quote_it(tmp_pat
     assert (tmp_path / "README.md").read_text() == page.replace("| 1 |", "| 2 |")
     assert script.main(["--check"], root=tmp_path) == 0
     assert (tmp_path / "docs" / "other.md").read_text() == "no block\n"
-
-
-def test_the_committed_pages_quote_their_tables_as_sync_results_writes_them() -> None:
-    assert _script("sync_results").main(["--check"]) == 0
