@@ -185,6 +185,34 @@ def test_train_baselines_trains_every_seed_reports_and_selects(tmp_path: Path) -
     assert chosen["onnx"]["file"] == "ppo_point_mass.onnx" and (models / "ppo_point_mass.onnx").is_file()
 
 
+def test_pilot_compare_puts_the_pilot_beside_each_groups_seeds_at_equal_steps(tmp_path: Path) -> None:
+    """A pilot still training (history in its .state/progress.json) against two finished
+    seeds (manifests): each of its steps beside the seeds' mean and spread at that step,
+    and the best so far counted per seed; a run with neither file is refused by name."""
+    pilot_compare = _script("pilot_compare")
+
+    def evals(returns: list[float]) -> list[dict]:
+        return [{"timesteps": 50 * (i + 1), "mean_return": r, "collision_rate": 0.1 * (i + 1)}
+                for i, r in enumerate(returns)]  # fmt: skip
+
+    for seed, returns in ((0, [10.0, 30.0, 20.0]), (1, [14.0, 18.0, 40.0])):
+        (tmp_path / f"sac_seed{seed}.json").write_text(json.dumps({"eval": {"history": evals(returns)}}))
+    (tmp_path / "tqc_seed0.state").mkdir()
+    (tmp_path / "tqc_seed0.state" / "progress.json").write_text(json.dumps({"history": evals([12.0, 35.0])}))
+    out = tmp_path / "pilot.md"
+    argv = [str(tmp_path / "tqc_seed0.zip"), "--against", *(f"sac={tmp_path}/sac_seed{s}.zip" for s in (0, 1)),
+            "--markdown", str(out), "--plot", str(tmp_path / "pilot.png")]  # fmt: skip
+    assert pilot_compare.main(argv) == 0
+    text = out.read_text()
+    assert "not finished (its training state is left), last evaluated at 100 steps" in text
+    assert "| 50 | 12.0 | 10 | 12.0 (10.0-14.0) | 10 (10-10) | 12.0 | 12.0 (10.0-14.0) |" in text
+    assert "| 100 | 35.0 | 20 | 24.0 (18.0-30.0) | 20 (20-20) | 35.0 | 24.0 (18.0-30.0) |" in text
+    assert "above the best so far of sac: 2 of 2 seeds" in text
+    assert (tmp_path / "pilot.png").stat().st_size > 10_000
+    with pytest.raises(SystemExit, match=r"missing\.zip: neither a manifest nor a training state"):
+        pilot_compare.main([str(tmp_path / "missing.zip"), "--against", f"sac={tmp_path}/sac_seed0.zip"])
+
+
 def test_train_baselines_takes_an_algorithms_own_seeds_and_refuses_unknown_keys(tmp_path: Path, capsys) -> None:
     driver = _script("train_baselines")
     config = tmp_path / "plan.yaml"
