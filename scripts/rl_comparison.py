@@ -8,9 +8,12 @@ are means over the episodes (each scenario's mean weighted by its episodes). A f
 suite cannot give (highway-env's traffic has no monitor and no fault) is "-".
 
 Usage: ``python scripts/rl_comparison.py default=docs/results/runs/default
-stock=docs/results/runs/stock [--agents ppo,shield:ppo,...] --markdown FILE.md``. A suite
-named twice pools the cells of both runs (agents run later on the same seeds); a cell in
-both is refused.
+stock=docs/results/runs/stock [--agents ppo,shield:ppo,...] --markdown FILE.md
+[--by-family FILE.md]``. A suite named twice pools the cells of both runs (agents run later
+on the same seeds); a cell in both is refused. ``--by-family`` writes a second table: per
+suite and agent, the at-fault and flagged episodes of each family (its TV behaviours and
+options pooled; a scenario that is not a family is its own column) and the emergency
+steps summed over the suite.
 """
 
 from __future__ import annotations
@@ -74,6 +77,46 @@ def table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def family(scenario: str) -> str:
+    """The family a scenario draws from (``family:cut_in:tv_behaviour=responsible`` ->
+    ``cut_in``), or the scenario itself."""
+    return scenario.split(":")[1] if scenario.startswith("family:") else scenario
+
+
+def _total(cells: Sequence[dict[str, Any]], metric: str) -> int | None:
+    """A per-episode metric summed over the cells' episodes (None where no cell has it)."""
+    parts = [c[metric] for c in cells if c[metric]["n"]]
+    return round(sum(p["mean"] * p["n"] for p in parts)) if parts else None
+
+
+def family_table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
+    """Per suite and agent: at fault / flagged episodes of each family, emergency steps."""
+    lines = []
+    for suite, summary in runs.items():
+        cells = {key: (family(split_key(key, c)[0]), split_key(key, c)[1], c) for key, c in summary.items()}
+        families = list(dict.fromkeys(f for f, _, _ in cells.values()))
+        lines += [f"| {suite}: agent | " + " | ".join(f"`{f}`" for f in families) + " | emergency steps |",
+                  "|---|" + "---|" * (len(families) + 1)]  # fmt: skip
+        for agent in agents:
+            mine = [(f, c) for f, a, c in cells.values() if a == agent]
+            if not mine:
+                continue
+            row = []
+            for name in families:
+                part = [c for f, c in mine if f == name]
+                episodes = sum(c["episodes"] for c in part)
+                row.append(f"{_count_or_dash(_total(part, 'collision_at_fault'))} / "
+                           f"{_count_or_dash(_total(part, 'flagged'))} of {episodes}")  # fmt: skip
+            emergency = _total([c for _, c in mine], "emergency_steps")
+            lines.append(f"| {agent} | " + " | ".join(row) + f" | {_count_or_dash(emergency)} |")
+        lines.append("")
+    return "Per family: at-fault / flagged episodes of the family's episodes.\n\n" + "\n".join(lines)
+
+
+def _count_or_dash(value: int | None) -> str:
+    return "-" if value is None else str(value)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -83,6 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--agents", help="comma-separated, in table order (default: every agent of the runs)")
     parser.add_argument("--markdown", type=Path, required=True)
+    parser.add_argument("--by-family", type=Path, help="also write the per-family table here")
     args = parser.parse_args(argv)
     runs: dict[str, dict[str, Any]] = {}
     for spec in args.runs:
@@ -105,6 +149,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     text = table(runs, agents)
     write_text_atomic(args.markdown, text)
     print(text)
+    if args.by_family:
+        by_family = family_table(runs, agents)
+        write_text_atomic(args.by_family, by_family)
+        print(by_family)
     return 0
 
 

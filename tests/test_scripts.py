@@ -492,6 +492,37 @@ def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> 
     assert joined == rows[:2]
 
 
+def test_the_rl_comparison_by_family_pools_a_familys_behaviours(tmp_path: Path) -> None:
+    """--by-family: a family's TV behaviours are one column (counts summed over their
+    episodes), a plain scenario its own column, emergency steps summed over the suite and
+    '-' for an agent that has none (no planner)."""
+    script = _script("rl_comparison")
+
+    def cell(scenario: str, agent: str, n: int, fault: int, flagged: int, emergency: float | None) -> dict:
+        rate = lambda k: {"mean": k / n, "n": n}  # noqa: E731
+        return {"scenario": scenario, "agent": agent, "episodes": n, "errors": 0, "collision": rate(fault),
+                "collision_at_fault": rate(fault), "flagged": rate(flagged),
+                "emergency_steps": {"mean": emergency, "n": n} if emergency is not None else {"mean": 0.0, "n": 0},
+                **{m: {"mean": 1.0, "n": n} for m in script.MEANS}}  # fmt: skip
+
+    cells = [cell("family:cut_in:tv_behaviour=responsible", "ppo", 10, 2, 3, None),
+             cell("family:cut_in:tv_behaviour=non_reactive", "ppo", 10, 1, 4, None),
+             cell("random_two_lane", "ppo", 5, 0, 1, None),
+             cell("family:cut_in:tv_behaviour=responsible", "smpc_fmpc", 10, 0, 0, 0.5),
+             cell("family:cut_in:tv_behaviour=non_reactive", "smpc_fmpc", 10, 0, 0, 0.2),
+             cell("random_two_lane", "smpc_fmpc", 5, 0, 0, 0.0)]  # fmt: skip
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps({f"{c['scenario']}/{c['agent']}": c for c in cells}))
+    out = tmp_path / "family.md"
+    argv = [f"hard={run}", "--agents", "ppo,smpc_fmpc", "--markdown", str(tmp_path / "c.md"), "--by-family", str(out)]
+    assert script.main(argv) == 0
+    text = out.read_text()
+    assert "| hard: agent | `cut_in` | `random_two_lane` | emergency steps |" in text
+    assert "| ppo | 3 / 7 of 20 | 0 / 1 of 5 | - |" in text
+    assert "| smpc_fmpc | 0 / 0 of 20 | 0 / 0 of 5 | 7 |" in text
+
+
 def test_shield_ab_drives_the_same_episodes_under_each_setting(tmp_path: Path) -> None:
     ab = _script("shield_ab")
     out = tmp_path / "ab.md"
