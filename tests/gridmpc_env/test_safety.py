@@ -11,7 +11,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import gridmpc_env.safety
@@ -62,6 +62,7 @@ def test_every_bounded_motion_stays_in_the_interval_bounds(v0: float, inputs: li
 
 @settings(max_examples=40, deadline=None)
 @given(v0=st.floats(0.0, 35.0), t=st.floats(0.2, 6.0), share=st.floats(0.0, 1.0))
+@example(v0=12.0, t=4.0, share=2.220446049250313e-16)  # a CI draw: the target a hair past braking's
 def test_the_least_speed_at_a_position_is_tight_and_no_motion_beats_it(v0: float, t: float, share: float) -> None:
     lo, hi, _, _ = reach.bounds(0.0, v0, t, *LONG)
     target = lo + share * (hi - lo)
@@ -75,7 +76,10 @@ def test_the_least_speed_at_a_position_is_tight_and_no_motion_beats_it(v0: float
             dx3, v3 = reach.drive(v1, -3.0, 0.0, t - t1 - t2)
             if dx1 + v1 * t2 + dx3 >= target - 1e-9:
                 best = min(best, float(v3))
-    assert least <= best + 1e-6  # no motion reaches the target slower
+    # The bisection's last switching-time interval, t / 2^24, moves the final speed by up to
+    # (a_hi - a_lo) times that: its resolution (v0=12, t=4, share=2e-16 gave 1.19e-6 over 0).
+    resolution = (2.0 - (-3.0)) * t / 2**24
+    assert least <= best + resolution + 1e-9  # no motion reaches the target slower
     assert least >= best - 0.05  # and the bisection finds the accelerate-then-brake one
 
 
