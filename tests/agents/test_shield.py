@@ -296,6 +296,31 @@ def test_a_stored_failsafe_keeps_its_certificate_while_a_slow_queue_two_lanes_ov
     assert all(v.safe for v in log.monitor) and not log.crashed
 
 
+@pytest.mark.parametrize(
+    "search",
+    [0, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason="rl_hard seed 9040: off road"))],
+)
+def test_the_shielded_sac_keeps_the_bicycle_on_the_road_behind_a_braking_car(search: int) -> None:
+    """rl_hard's declared seed 9040 (now a development case; both TV behaviours draw the same
+    episode): the bicycle EV at 27 m/s behind a car that brakes, the failsafe a lane change
+    to the left. With two bisections the shield applies the limited input (the failsafe's
+    steering, the agent's braking nearer) at steps 11 and 13 and the replanned failsafe at
+    12 and 14; at step 15 no failsafe is certified, the terminal law brakes and holds the
+    lane the body has reached, and the bicycle, still heading left, leaves the road over the
+    left edge at step 18 (4 emergency steps; no contact, the monitor silent). Without the
+    search: no emergency, on the road. Open: the search stays opt-in."""
+    from agents.metrics import episode_metrics
+    from gridmpc_env.families import load_family, parse_family
+
+    scenario = "family:braking:tv_behaviour=responsible"
+    family, options = load_family(scenario), parse_family(scenario)
+    overrides = family.sample(9040, options.behaviour, options.bounds)
+    assert overrides["ego"]["model"] == "bicycle"  # the premise
+    log = run_episode(family.base, "shield:sac", 9040, agent_config={"shield_search": search}, env_config=overrides)
+    assert episode_metrics(log)["offroad"] == 0.0
+    assert all(step["applied"] != "emergency" for step in log.steps)
+
+
 def test_an_agent_name_sets_the_guards_planner_settings(tmp_path: Path) -> None:
     """``shield:idm:shield_search=2`` is the shielded IDM with its guard's search at 2 (as a
     family takes options), a row of its own in a run beside ``shield:idm``; a setting on an
