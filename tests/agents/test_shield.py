@@ -321,6 +321,25 @@ def test_the_shielded_sac_keeps_the_bicycle_on_the_road_behind_a_braking_car(sea
     assert all(step["applied"] != "emergency" for step in log.steps)
 
 
+@pytest.mark.parametrize(
+    "search",
+    [0, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason="rl_hard seed 9010: flagged"))],
+)
+def test_the_shielded_ppos_replanned_failsafe_leaves_room_for_a_slow_car_in_the_next_lane(search: int) -> None:
+    """rl_hard's declared seed 9010 (now a development case): dense traffic, non-reactive
+    TVs, the bicycle EV at 8 m/s. With two bisections the shield applies a replanned
+    failsafe at 12.0 s that the monitor finds unsafe once: a car 6.6 m ahead in the next
+    lane at 3.2 m/s could be in the EV's path within 2.6 s (no contact, no emergency).
+    Without the search: not flagged. Open: the search stays opt-in."""
+    from gridmpc_env.families import load_family, parse_family
+
+    scenario = "family:dense:tv_behaviour=non_reactive"
+    family, options = load_family(scenario), parse_family(scenario)
+    overrides = family.sample(9010, options.behaviour, options.bounds)
+    log = run_episode(family.base, "shield:ppo", 9010, agent_config={"shield_search": search}, env_config=overrides)
+    assert all(v.safe for v in log.monitor)
+
+
 def test_an_agent_name_sets_the_guards_planner_settings(tmp_path: Path) -> None:
     """``shield:idm:shield_search=2`` is the shielded IDM with its guard's search at 2 (as a
     family takes options), a row of its own in a run beside ``shield:idm``; a setting on an
