@@ -27,6 +27,7 @@ from typing import Any
 
 from agents.atomic import write_text_atomic
 from agents.report import split_key
+from gridmpc_env.families import is_family, parse_family
 
 MEANS = ("mean_speed", "rms_jerk", "intervention_rate", "planner_ms_p50")
 COUNTS = ("collision", "collision_at_fault", "flagged")
@@ -39,8 +40,8 @@ def pooled(summary: dict[str, Any], agent: str) -> dict[str, Any] | None:
         return None
     out: dict[str, Any] = {"episodes": sum(c["episodes"] for c in cells), "errors": sum(c["errors"] for c in cells)}
     for metric in COUNTS:
-        parts = [c[metric] for c in cells if c[metric]["n"]]
-        out[metric] = (round(sum(p["mean"] * p["n"] for p in parts)), sum(p["n"] for p in parts)) if parts else None
+        total = _total(cells, metric)
+        out[metric] = None if total is None else (total, sum(c[metric]["n"] for c in cells))
     for metric in MEANS:
         parts = [c[metric] for c in cells if c[metric]["n"] and math.isfinite(c[metric]["mean"])]
         n = sum(p["n"] for p in parts)
@@ -80,7 +81,7 @@ def table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
 def family(scenario: str) -> str:
     """The family a scenario draws from (``family:cut_in:tv_behaviour=responsible`` ->
     ``cut_in``), or the scenario itself."""
-    return scenario.split(":")[1] if scenario.startswith("family:") else scenario
+    return parse_family(scenario).name if is_family(scenario) else scenario
 
 
 def _total(cells: Sequence[dict[str, Any]], metric: str) -> int | None:
@@ -93,12 +94,13 @@ def family_table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
     """Per suite and agent: at fault / flagged episodes of each family, emergency steps."""
     lines = []
     for suite, summary in runs.items():
-        cells = {key: (family(split_key(key, c)[0]), split_key(key, c)[1], c) for key, c in summary.items()}
-        families = list(dict.fromkeys(f for f, _, _ in cells.values()))
+        cells = [(family(scenario), agent, c) for scenario, agent, c in
+                 ((*split_key(key, c), c) for key, c in summary.items())]  # fmt: skip
+        families = list(dict.fromkeys(f for f, _, _ in cells))
         lines += [f"| {suite}: agent | " + " | ".join(f"`{f}`" for f in families) + " | emergency steps |",
                   "|---|" + "---|" * (len(families) + 1)]  # fmt: skip
         for agent in agents:
-            mine = [(f, c) for f, a, c in cells.values() if a == agent]
+            mine = [(f, c) for f, a, c in cells if a == agent]
             if not mine:
                 continue
             row = []
