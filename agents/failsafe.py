@@ -224,7 +224,8 @@ class Failsafe:
         every occupied cell, and refusing it then leaves nothing but braking in mid-change."""
         states, inputs = self.rollout(x0, 0)
         grids = scene.grids((states, inputs), 0)
-        terminal = self.sets.terminal(x0, states[-1], scene.obstacles(grids, 0, self.stops_within(states, 0)))
+        obstacles = scene.obstacles(grids, 0, self.stops_within(states, 0))
+        terminal = self.sets.terminal(x0, states[-1], obstacles, exact=True)
         if self.holds_unsolved(x0, (states, inputs), terminal, grids):
             return True
         return self.settings.responsible_followers and self.holds_in_lane(x0, (states, inputs), scene, 0)
@@ -240,7 +241,7 @@ class Failsafe:
             return False
         grids = scene.grids(trajectory, offset, self.behind(scene, entry[0]))
         obstacles = scene.obstacles(grids, offset, self.stops_within(states, offset))
-        terminal = self.sets.terminal(x_start, states[-1], obstacles, s_now, margin)
+        terminal = self.sets.terminal(x_start, states[-1], obstacles, s_now, margin, exact=True)
         return self.holds_unsolved(x_start, trajectory, terminal, grids)
 
     def stops_within(self, states: np.ndarray, offset: int) -> float:
@@ -302,6 +303,12 @@ class Failsafe:
                                            rng=self.rng())  # fmt: skip
                 if solution.feasible and (first == 0 or self.in_lane_holds(x_start, solution, scene, offset, terminal)):
                     return solution
+                if solution.feasible:
+                    # Solved, but the TVs behind reach the body before it is inside the lane: not
+                    # a failsafe. Returned as it was, it would count as one if the loop ended
+                    # here (development seed 922003: a side violation, then emergency braking
+                    # across the line with a faster car behind).
+                    solution = self.fmpc.refused("in-lane: the cars behind reach the body before it is in the lane")
                 if attempt == 0:
                     guess = self.braking_rollout(x_start, n, terminal)
                     if self.lane_entry(guess[0]) != entry:

@@ -78,6 +78,11 @@ class TerminalSets:
         """The most road-frame s the bicycle covers per metre it drives (1 / (1 - K d) on the
         inside of a curve): its stopping distance in s, which the TVs' (road-frame) model and
         the gaps are counted in. The point mass lives in the road frame already."""
+        self.euler_step = 1.0 / env.config.simulation_frequency if isinstance(model, BicycleModel) else 0.0
+        """h: the env's explicit Euler sub-step of the bicycle (0 for the point mass, which it
+        integrates exactly). Braking at b from v, Euler's s runs ahead of the continuous
+        stop by (v - v(t)) h / 2 at the sub-steps, and its stop by up to v h / 2 + b h^2 / 8
+        (:meth:`braking_margin`)."""
         self.speed_limit = float(env.config.ego.speed_bounds[1])
         self.range_front = float(env.config.observation.grid.range_front)
         self.range_back = float(env.config.observation.grid.range_back)
@@ -90,8 +95,8 @@ class TerminalSets:
         """The TVs' braking bound, noise included [m/s^2]."""
         self.lateral = (float(tv.u_min[1]), float(tv.u_max[1]), float(tv.v_min[1]), float(tv.v_max[1]))
         noise = np.array(env.config.tv_model.observation_noise_bound)
-        self.noise_s, self.noise_d, self.noise_vd = float(noise[0]), float(noise[2]), float(noise[3])
-        """The worst measurement error of a TV's s, d and v_d [m, m, m/s]."""
+        self.noise_s, self.noise_vs, self.noise_d, self.noise_vd = (float(n) for n in noise[:4])
+        """The worst measurement error of a TV's s, v_s, d and v_d [m, m/s, m, m/s]."""
         lanes = self.geometry.lanes
         self._bands: dict[bytes, tuple[float, float]] = {}
         """The last few states' body bands (:meth:`_body_band`)."""
@@ -189,7 +194,7 @@ class TerminalSets:
     # --- the set -------------------------------------------------------------------------------
     def terminal(
         self, x_start, x_terminal, obstacles: Obstacles, s_now: float | None = None, margin: float = 0.0,
-        end_step: int | None = None,
+        end_step: int | None = None, exact: bool = False,
     ) -> Terminal:  # fmt: skip
         """The terminal set of the lane ``x_terminal`` lies in, for an FMPC from ``x_start``.
 
@@ -197,6 +202,9 @@ class TerminalSets:
             s_now: the EV's s now (the TV rows are now's); default x_start's.
             margin: how much further behind (or ahead of) the TVs the set ends [m].
             end_step: the set's step counted from now (default the FMPC's last).
+            exact: ``x_terminal`` is the end of a known sequence (a re-check, no QP): one
+                stopping row, the exact condition s_N + max_i (D_i(v_N) - r_i) <= 0 at its
+                speed, instead of the rows' linear inner approximation over all speeds.
         """
         offset = 0 if s_now is None else 1  # an FMPC from x_1 ends a step later
         s_now = float(x_start[0]) if s_now is None else s_now
@@ -226,7 +234,16 @@ class TerminalSets:
         rear_rows = np.zeros((0, 2))
         if relevant.any():
             rear = s_end[relevant, 0] - gaps[relevant] - margin
-            rear_rows = self.stopping_rows(rows[relevant], rear, steps, v_cap)
+            if exact:
+                # The rows' chords move with v_cap and their knots from one step to the next:
+                # a failsafe that ended on a row, carried on a step by the terminal law (which
+                # keeps it inside the exact set), may lie a few centimetres beyond the next
+                # step's rows (rl_hard seed 9040: 0.14 m, an emergency with a certified set).
+                v_end = float(x_terminal[1])  # the v_N the rows bound (as Terminal.s_excess)
+                bound = float(np.max(self.braking_margin(rows[relevant], steps, v_end) - rear))
+                rear_rows = np.array([[0.0, -bound]])  # s_N <= -g(v_N): holds at v_N only
+            else:
+                rear_rows = self.stopping_rows(rows[relevant], rear, steps, v_cap)
         d_band = (-np.inf, np.inf)  # the thesis' set leaves d_N free
         if self.env.config.tv_model.lane_changes == "any":
             # The EV ends near the lane's centre, so that its body stays inside the band the
@@ -300,7 +317,7 @@ class TerminalSets:
         v_tv = np.ascontiguousarray(rows[:, TV_COLUMN["v_s"]], dtype=float)
         b_ev = self.terminal_brake / self.ev_scale
         return _stopping_rows(v_tv, np.ascontiguousarray(rear, dtype=float), int(steps), self.dt, float(v_cap),
-                              self.b_tv, b_ev)  # fmt: skip
+                              self.b_tv, b_ev, self.euler_step, self.ev_scale)  # fmt: skip
 
     def stopping_rows_numpy(self, rows: np.ndarray, rear: np.ndarray, steps: int, v_cap: float) -> np.ndarray:
         """:meth:`stopping_rows` stated in numpy with :meth:`braking_margin`: the compiled
@@ -328,7 +345,11 @@ class TerminalSets:
         The TV's worst-case position at the horizon's end (``s_end``) has it braking at its
         bound b_TV through the horizon, so it is then as slow as w = v_TV - b_TV T. From
         there the terminal law brakes at b_EV to a standstill: the classic safe-distance
-        argument, case by case in the code. D(0) = 0.
+        argument, case by case in the code, plus what the env's Euler sub-steps add to the
+        bicycle's braking (:func:`_euler_excess`; without it the terminal law carried a
+        stored failsafe's end a few centimetres out of the set each step: rl_hard
+        development seed 921000, braking). D(0) = 0 for the point mass (b h^2 / 8 for the
+        bicycle).
         """
         b_tv, b_ev = self.b_tv, self.terminal_brake / self.ev_scale  # the EV's braking in s-units
         v_now = np.maximum(rows[:, TV_COLUMN["v_s"]].astype(float), 0.0)
@@ -336,6 +357,12 @@ class TerminalSets:
         v = np.maximum(np.asarray(v_end, dtype=float), 0.0)
         if v.ndim:
             w = w[:, None]
+        euler = self.ev_scale * _euler_excess(v, self.terminal_brake, self.euler_step)  # in s-units
+        return self._continuous_margin(v, w, b_tv, b_ev) + euler
+
+    @staticmethod
+    def _continuous_margin(v: np.ndarray, w: np.ndarray, b_tv: float, b_ev: float) -> np.ndarray:
+        """:meth:`braking_margin` for an EV that brakes in continuous time."""
         with np.errstate(divide="ignore", invalid="ignore"):
             stops = v**2 / (2.0 * b_ev) - (w**2 / (2.0 * b_tv) if b_tv > 0 else 0.0 * w)
             if b_ev > b_tv:
@@ -372,9 +399,10 @@ class TerminalSets:
         What the set assumes of the others (``tv_behaviour.responsible`` in the env is more):
         TVs behind or beside the EV do not cut in ahead of it; a TV ahead may, at any time its
         lateral bounds allow, and then brake at its bound. One that has overtaken the EV
-        (``obstacles.overtakers``) counts only if it is in the EV's band already (``ev_band``,
-        the road strip the EV's body covers now): it does not cut in then, it is there, as
-        when the EV moves over from the lane beside it (the monitor's rule).
+        (``obstacles.overtakers``) counts only if its body (turned: :meth:`half_across`) is in
+        the EV's band already (``ev_band``, the road strip the EV's body covers now): it does
+        not cut in then, it is there, as when the EV moves over from the lane beside it (the
+        monitor's rule).
         """
         rows = obstacles.rows
         if rows.dtype != np.float32 or type(s_now) is not float:  # the kernel states the float32 rounding
@@ -385,6 +413,7 @@ class TerminalSets:
             rows, obstacles.reach, obstacles.overtakers, f32(centre), float(centre), f32(self.geometry.lane_width / 2),
             f32(self.noise_d), f32(s_now), self.ego_width / 2 + self.settings.cut_in_margin, *band,
             f32(self.noise_s), f32(self.settings.beside_margin), f32(s_now + self.ego_length / 2),
+            self.half_across(rows) if ev_band is not None and obstacles.overtakers.any() else rows[:, 0],  # else unread
         )  # fmt: skip
 
     def relevant_ahead_numpy(
@@ -402,9 +431,21 @@ class TerminalSets:
             may_cut_in = (reach[:, 0] - half_tv < centre + body) & (reach[:, 1] + half_tv > centre - body)
         held = ~obstacles.overtakers
         if ev_band is not None:
-            held |= (d + half_tv + self.noise_d > ev_band[0]) & (d - half_tv - self.noise_d < ev_band[1])
+            across = self.half_across(rows)
+            held |= (d + across + self.noise_d > ev_band[0]) & (d - across - self.noise_d < ev_band[1])
         ahead = self.ahead_of_front(rows, s_now) & held
         return in_lane | (present & may_cut_in & ahead)
+
+    def half_across(self, rows: np.ndarray) -> np.ndarray:
+        """How far each row's body reaches across the road from its centre (rows' dtype):
+        turned by its heading, atan(|v_d| / v_s) as the env turns a body (the along-road
+        speed no less than SLOW_SPEED), measurement error included; a car in mid lane change
+        sticks out beyond its half width (rl_hard seed 9010: 1.30 m, not 1.00, for a car at
+        3.2 m/s moving over at 0.61 m/s)."""
+        length, width = (rows[:, TV_COLUMN[k]] for k in ("length", "width"))
+        v_s = np.maximum(rows[:, TV_COLUMN["v_s"]] - self.noise_vs, SLOW_SPEED)
+        heading = np.arctan((np.abs(rows[:, TV_COLUMN["v_d"]]) + self.noise_vd) / v_s)
+        return (length / 2 * np.sin(heading) + width / 2 * np.cos(heading)).astype(rows.dtype)
 
     def ahead_of_front(self, rows: np.ndarray, s_now: float) -> np.ndarray:
         """Rows whose rear may be ahead of the EV's front now (measurement error and
@@ -454,7 +495,7 @@ def s_end(grids: PlannerGrids, tvs: np.ndarray, offset: int) -> np.ndarray:
 
 @njit(cache=True)
 def _relevant_ahead(rows, reach, overtakers, centre32, centre, lane_half, noise_d, s_now, body, band_lo, band_hi,
-                    has_band, noise_s, beside, front):  # fmt: skip
+                    has_band, noise_s, beside, front, across):  # fmt: skip
     """TerminalSets.relevant_ahead_numpy as one loop, in its float32 arithmetic: the rows are
     float32, and numpy rounds a Python float meeting them to float32 first (NEP 50), so the
     float32 scalars here are those roundings; ``reach`` is float64 and so is what meets it."""
@@ -475,7 +516,7 @@ def _relevant_ahead(rows, reach, overtakers, centre32, centre, lane_half, noise_
         )
         held = not overtakers[i]
         if has_band:
-            held = held or (d + half_tv + noise_d > band_lo and d - half_tv - noise_d < band_hi)
+            held = held or (d + across[i] + noise_d > band_lo and d - across[i] - noise_d < band_hi)
         ahead = rows[i, _S] - rows[i, _LENGTH] / two + noise_s + beside > front
         out[i] = may_cut_in and ahead and held
     return out
@@ -496,21 +537,32 @@ def _linspace(stop: float, num: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _margin(v: float, w: float, b_tv: float, b_ev: float) -> float:
+def _margin(v: float, w: float, b_tv: float, b_ev: float, h: float, scale: float) -> float:
     """TerminalSets.braking_margin for one TV speed w after the horizon and one EV speed v."""
     v = max(v, 0.0)
+    excess = scale * (v * h / 2.0 + b_ev * scale * h * h / 8.0)  # _euler_excess
     stops = v**2 / (2.0 * b_ev) - (w**2 / (2.0 * b_tv) if b_tv > 0 else 0.0 * w)
     if b_ev > b_tv:
         closing = v - w
         meets = closing * b_tv / (b_ev - b_tv) <= w
         lost = closing**2 / (2.0 * (b_ev - b_tv)) if meets else stops
-        return max(lost, 0.0) if closing > 0 else 0.0
-    return max(stops, 0.0)
+        return (max(lost, 0.0) if closing > 0 else 0.0) + excess
+    return max(stops, 0.0) + excess
+
+
+def _euler_excess(v: np.ndarray, b: float, h: float) -> np.ndarray:
+    """How much further than the continuous law an EV braking at b from v may get, integrated
+    by explicit Euler sub-steps of h (the env's bicycle): its s leads the continuous one by
+    (v - v(t)) h / 2 at every sub-step, and it stops at most v h / 2 + b h^2 / 8 further (the
+    last, speed-limited sub-step; tested against the env's own step). Linear in v, so D stays
+    convex and the stopping rows' chords stay above it; the constant (4 mm at b = 8 m/s^2,
+    h = 1/15 s) holds a standing EV that much further back."""
+    return v * h / 2.0 + b * h * h / 8.0
 
 
 @njit(cache=True)
 def _stopping_rows(v_tv: np.ndarray, rear: np.ndarray, steps: int, dt: float, v_cap: float, b_tv: float,
-                   b_ev: float) -> np.ndarray:  # fmt: skip
+                   b_ev: float, h: float, scale: float) -> np.ndarray:  # fmt: skip
     """TerminalSets.stopping_rows_numpy as one loop."""
     knots = _linspace(max(v_cap, 1e-3), TERMINAL_ROWS + 1)
     n_fine = TERMINAL_ROWS * _SAMPLES + 1
@@ -519,7 +571,7 @@ def _stopping_rows(v_tv: np.ndarray, rear: np.ndarray, steps: int, dt: float, v_
     for i in range(v_tv.shape[0]):
         w = max(max(v_tv[i], 0.0) - b_tv * steps * dt, 0.0)  # the TV's slowest speed then
         for k in range(n_fine):
-            g[k] = max(g[k], _margin(fine[k], w, b_tv, b_ev) - rear[i])
+            g[k] = max(g[k], _margin(fine[k], w, b_tv, b_ev, h, scale) - rear[i])
     out = np.empty((TERMINAL_ROWS, 2))
     for j in range(TERMINAL_ROWS):
         g0, g1 = g[j * _SAMPLES], g[(j + 1) * _SAMPLES]

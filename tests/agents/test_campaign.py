@@ -116,17 +116,18 @@ def test_a_lane_change_leaves_room_for_a_car_coming_unseen_from_behind() -> None
     lane line, braking in an emergency, a car closing from behind in the lane it enters).
     TV 5 drives 26 m/s in the next lane and is first seen at the rear edge of the range as
     the EV, slowing behind a braking lead, starts to change into that lane. Planned on the
-    cars it sees, the EV is caught across the line with no failsafe and the monitor flags
-    it; with the rear phantoms the lane change waits for room for what may come unseen."""
+    cars it sees, the EV was caught across the line with no failsafe and the monitor flagged
+    it; since the in-lane FMPC refuses a plan the cars behind reach before the body is in
+    the lane (development seed 922003) it is no longer at fault, but TV 5 runs into it from
+    behind. With the rear phantoms the lane change waits for room for what may come unseen."""
     from gridmpc_env._validation import deep_merge
     from gridmpc_env.families import load_family
 
     family = load_family("braking")
     fast_from_behind = {"traffic": {"count": [2, 3], "s_ahead": [-90.0, -40.0], "speed": [26.0, 32.0]}}
     overrides = deep_merge(family.sample(905161, "responsible"), fast_from_behind)
-    blind = episode_metrics(run_episode(family.base, "smpc_fmpc", 905161, env_config=overrides,
-                                        agent_config={"rear_phantoms": False}))  # fmt: skip
-    assert blind["monitor_violations"] > 0 and "tv=5 side seen lane=next" in blind["first_violation"], "premise"
+    blind = run_episode(family.base, "smpc_fmpc", 905161, env_config=overrides, agent_config={"rear_phantoms": False})
+    assert blind.crashed and blind.contact is not None and blind.contact["tv"] == 5, "premise"
     log = run_episode(family.base, "smpc_fmpc", 905161, env_config=overrides)
     m = episode_metrics(log)
     assert m["monitor_violations"] == 0 and m["emergency_steps"] == 0 and not log.crashed
@@ -141,16 +142,18 @@ def test_a_lane_change_without_a_failsafe_waits_in_the_lane() -> None:
     lane change waiting (the SMPC re-solved in the EV's lane and certified) the EV follows
     in its lane. Found and fixed at the failsafe campaign's decisions (no infeasibility
     certificate: with it OSQP starts later solves elsewhere and the episode takes another
-    path); the planner as it is now drives it without a violation too."""
+    path); the planner as it is now drives it without a violation too. Since the in-lane
+    FMPC refuses a plan the cars behind reach before the body is in the lane (development
+    seed 922003) the given-away steps no longer end at fault, but a car runs into the EV
+    from behind."""
     from gridmpc_env.families import load_family
 
     family = load_family("dense")
     overrides = family.sample(907214, "non_reactive")
     as_found = {"solver": {"infeasibility_certificate": False}}
     no_wait = {**as_found, "wait_uncertified_lane_change": False}
-    given_away = episode_metrics(run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides,
-                                             agent_config=no_wait))  # fmt: skip
-    assert given_away["monitor_violations"] > 0 and given_away["emergency_steps"] > 0, "premise"
+    given_away = run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides, agent_config=no_wait)
+    assert given_away.crashed, "premise"
     for config in (as_found, None):
         log = run_episode(family.base, "smpc_fmpc", 907214, env_config=overrides, agent_config=config)
         m = episode_metrics(log)

@@ -296,41 +296,44 @@ def test_a_stored_failsafe_keeps_its_certificate_while_a_slow_queue_two_lanes_ov
     assert all(v.safe for v in log.monitor) and not log.crashed
 
 
-@pytest.mark.parametrize(
-    "search",
-    [0, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason="rl_hard seed 9040: off road"))],
-)
-def test_the_shielded_sac_keeps_the_bicycle_on_the_road_behind_a_braking_car(search: int) -> None:
+@pytest.mark.parametrize("search", [0, 2])
+@pytest.mark.parametrize("behaviour, seed", [("responsible", 9040), ("non_reactive", 921000)])
+def test_the_shielded_sac_keeps_the_bicycle_on_the_road_behind_a_braking_car(behaviour: str, seed: int,
+                                                                           search: int) -> None:  # fmt: skip
     """rl_hard's declared seed 9040 (now a development case; both TV behaviours draw the same
     episode): the bicycle EV at 27 m/s behind a car that brakes, the failsafe a lane change
-    to the left. With two bisections the shield applies the limited input (the failsafe's
-    steering, the agent's braking nearer) at steps 11 and 13 and the replanned failsafe at
-    12 and 14; at step 15 no failsafe is certified, the terminal law brakes and holds the
-    lane the body has reached, and the bicycle, still heading left, leaves the road over the
-    left edge at step 18 (4 emergency steps; no contact, the monitor silent). Without the
-    search: no emergency, on the road. Open: the search stays opt-in."""
+    to the left. With two bisections the shield applies the limited input at steps 11 and 13
+    and the replanned failsafe at 12 and 14. Step 14's replan ended on a stopping row (no
+    margin left); at step 15 its tail, a step further by the terminal law and still inside
+    the exact stopping set, lay 0.14 m beyond that step's rows, whose chords had moved: the
+    re-check refused it, and 4 emergency steps carried the bicycle, still heading left, over
+    the left edge. The re-check of a known sequence now tests the exact condition at its end
+    speed (``TerminalSets.terminal(exact=True)``). Development seed 921000 (non-reactive,
+    4 lanes, a failsafe lane change to the right at 27 m/s) then still lost its certificate:
+    the end of a replan on the exact set's edge lay 2.3 cm out of it a step later, because
+    the env's Euler sub-steps carry the braking bicycle further than continuous braking
+    (``braking_margin`` counts them now). No emergency, on the road, either way."""
     from agents.metrics import episode_metrics
     from gridmpc_env.families import load_family, parse_family
 
-    scenario = "family:braking:tv_behaviour=responsible"
+    scenario = f"family:braking:tv_behaviour={behaviour}"
     family, options = load_family(scenario), parse_family(scenario)
-    overrides = family.sample(9040, options.behaviour, options.bounds)
+    overrides = family.sample(seed, options.behaviour, options.bounds)
     assert overrides["ego"]["model"] == "bicycle"  # the premise
-    log = run_episode(family.base, "shield:sac", 9040, agent_config={"shield_search": search}, env_config=overrides)
+    log = run_episode(family.base, "shield:sac", seed, agent_config={"shield_search": search}, env_config=overrides)
     assert episode_metrics(log)["offroad"] == 0.0
     assert all(step["applied"] != "emergency" for step in log.steps)
 
 
-@pytest.mark.parametrize(
-    "search",
-    [0, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason="rl_hard seed 9010: flagged"))],
-)
+@pytest.mark.parametrize("search", [0, 2])
 def test_the_shielded_ppos_replanned_failsafe_leaves_room_for_a_slow_car_in_the_next_lane(search: int) -> None:
     """rl_hard's declared seed 9010 (now a development case): dense traffic, non-reactive
-    TVs, the bicycle EV at 8 m/s. With two bisections the shield applies a replanned
-    failsafe at 12.0 s that the monitor finds unsafe once: a car 6.6 m ahead in the next
-    lane at 3.2 m/s could be in the EV's path within 2.6 s (no contact, no emergency).
-    Without the search: not flagged. Open: the search stays opt-in."""
+    TVs, the bicycle EV at 8 m/s. With two bisections the shield applied a replanned
+    failsafe at 12.0 s that the monitor found unsafe: a car 6.6 m ahead in the next lane at
+    3.2 m/s, moving over at 0.61 m/s, that had overtaken the EV, so that it counts only once
+    its body is in the EV's band. Turned by its heading its body reached 3.757 m, the EV's
+    band began at 3.751 m; the terminal set measured it by its half width (3.46 m) and left
+    it out. It now turns the body as the env does (``TerminalSets.half_across``)."""
     from gridmpc_env.families import load_family, parse_family
 
     scenario = "family:dense:tv_behaviour=non_reactive"
@@ -338,6 +341,23 @@ def test_the_shielded_ppos_replanned_failsafe_leaves_room_for_a_slow_car_in_the_
     overrides = family.sample(9010, options.behaviour, options.bounds)
     log = run_episode(family.base, "shield:ppo", 9010, agent_config={"shield_search": search}, env_config=overrides)
     assert all(v.safe for v in log.monitor)
+
+
+def test_the_shielded_ppo_never_takes_an_in_lane_plan_the_cars_behind_reach_for_a_failsafe() -> None:
+    """Development seed 922003 (braking, non-reactive TVs, the point mass on 3 lanes): the
+    shield's failsafe moves the EV back into the left lane, a car 9 m behind in that lane at
+    18 m/s. The in-lane replan's solve was feasible but the car behind reached the body
+    before it was inside the lane, and the loop that tried a second guess returned that
+    solve anyway: applied as a failsafe, a step later its re-check failed, and the emergency
+    braking across the line was a side violation. The in-lane FMPC now refuses such a solve."""
+    from gridmpc_env.families import load_family, parse_family
+
+    scenario = "family:braking:tv_behaviour=non_reactive"
+    family, options = load_family(scenario), parse_family(scenario)
+    overrides = family.sample(922003, options.behaviour, options.bounds)
+    log = run_episode(family.base, "shield:ppo", 922003, env_config=overrides)
+    assert all(v.safe for v in log.monitor)
+    assert all(step["applied"] != "emergency" for step in log.steps)
 
 
 def test_an_agent_name_sets_the_guards_planner_settings(tmp_path: Path) -> None:

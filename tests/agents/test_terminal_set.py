@@ -40,9 +40,13 @@ def test_the_stopping_gap_equals_a_simulation_and_the_rows_bound_it(terminal_bra
     v_tv = max(21.0 - b_tv * steps * agent.dt, 0.0)  # the TV's slowest speed at the horizon's end
     speeds = np.linspace(0.0, 30.0, 31)
     shrink = np.array([sets.braking_margin(tvs, steps, v)[0] for v in speeds])
-    simulated = np.array([_simulated_shrink(v, v_tv, b_ev, b_tv) for v in speeds])
-    np.testing.assert_allclose(shrink, simulated, atol=0.02)
-    assert shrink[0] == 0.0
+    # The stock env's EV is the bicycle, which the env integrates by explicit Euler sub-steps:
+    # the bound covers the simulated loss and gives away at most the sub-steps' v h / 2.
+    h = 1.0 / env.unwrapped.config.simulation_frequency
+    simulated = np.array([_simulated_shrink(v, v_tv, b_ev, b_tv, ev_substep=h) for v in speeds])
+    assert np.all(shrink >= simulated - 5e-3)  # the simulation's own resolution
+    assert np.all(shrink - simulated <= speeds * h / 2 + b_ev * h**2 / 8 + 0.02)
+    assert shrink[0] == pytest.approx(b_ev * h**2 / 8)  # a standing EV: the last sub-step's bound
     # The rows imply the condition s_N + D(v_N) <= rear at every speed up to the cap (a
     # guarantee), and give little away (within the chord's error of D).
     rear = np.array([150.0])
@@ -91,6 +95,7 @@ def test_the_compiled_relevance_mask_equals_its_numpy_statement(env_id: str, sce
         rows[:, c["presence"]] = rng.random(n) < 0.8
         rows[:, c["s"]], rows[:, c["d"]] = draw(80.0, 160.0, n), draw(0.0, 8.0, n)
         rows[:, c["length"]], rows[:, c["width"]] = draw(4.0, 5.5, n), draw(1.6, 2.2, n)
+        rows[:, c["v_s"]], rows[:, c["v_d"]] = draw(0.0, 30.0, n), draw(-1.5, 1.5, n)  # turned bodies
         reach = np.sort(np.stack([draw(-1.0, 9.0, n), draw(-1.0, 9.0, n)], axis=1), axis=1)
         reach[rows[:, c["presence"]] == 0] = np.nan
         s_now, centre = float(draw(90.0, 150.0, 1)[0]), float(rng.choice([1.75, 5.25]) + (0 if grid else rng.normal()))
@@ -100,7 +105,7 @@ def test_the_compiled_relevance_mask_equals_its_numpy_statement(env_id: str, sce
             at = {
                 "s": [s_now, s_now + sets.ego_length / 2 + length / 2 - sets.noise_s - sets.settings.beside_margin],
                 "d": [centre + sets.geometry.lane_width / 2 + half + sets.noise_d,
-                      (band or (0.0, 0.0))[0] - half - sets.noise_d],
+                      (band or (0.0, 0.0))[0] - sets.half_across(rows).astype(float) - sets.noise_d],
             }  # fmt: skip
             for key, values in at.items():
                 value = np.broadcast_to(values[int(rng.integers(2))], n).astype(np.float32)
@@ -112,16 +117,29 @@ def test_the_compiled_relevance_mask_equals_its_numpy_statement(env_id: str, sce
     assert hits > 1000  # the masks are not all empty
 
 
-def _simulated_shrink(v_ev: float, v_tv: float, b_ev: float, b_tv: float, dt: float = 1e-4) -> float:
+def _simulated_shrink(v_ev: float, v_tv: float, b_ev: float, b_tv: float, dt: float = 1e-4,
+                      ev_substep: float = 0.0) -> float:  # fmt: skip
     """The gap lost while the EV brakes at b_ev to a stop and the TV brakes at b_tv to a stop
-    (the terminal law against a TV braking at its bound): forward Euler, independent of the
-    closed form."""
-    gap = lost = 0.0
-    while v_ev > 0.0 or v_tv > 0.0:
+    (the terminal law against a TV braking at its bound): forward Euler at dt, independent
+    of the closed form. With ``ev_substep`` h the EV moves as the env integrates the bicycle
+    (``gridmpc_env.ev_models.bicycle_step``, straight, its braking speed-limited at 0): at
+    the speed it has at the start of each sub-step of h."""
+    from gridmpc_env.ev_models import bicycle_step, speed_limited_accel
+
+    gap = lost = t = sub_end = 0.0
+    x, ev_speed = np.array([0.0, v_ev, 0.0, 0.0]), v_ev
+    while ev_speed > 0.0 or v_tv > 0.0:
+        if not ev_substep:
+            ev_speed = max(ev_speed - b_ev * dt, 0.0)
+        elif t >= sub_end - 1e-12:  # a sub-step starts: the EV moves at its speed now
+            ev_speed = float(x[1])
+            accel = speed_limited_accel(-b_ev, ev_speed, (0.0, 1e3), ev_substep)
+            x = bicycle_step(x, np.array([accel, 0.0]), ev_substep, 0.0, 2.5, 2.5)
+            sub_end += ev_substep
         v_tv = max(v_tv - b_tv * dt, 0.0)
-        v_ev = max(v_ev - b_ev * dt, 0.0)
-        gap += (v_tv - v_ev) * dt
+        gap += (v_tv - ev_speed) * dt
         lost = max(lost, -gap)
+        t += dt
     return lost
 
 
@@ -222,6 +240,60 @@ def test_a_car_that_overtook_counts_once_it_is_in_the_evs_band() -> None:
     straddling = sets.terminal(np.array([100.0, 7.0, 2.7, 0.9]), np.array([112.0, 5.0, 5.25, 0.0]), scene)
     inside = sets.terminal(np.array([100.0, 7.0, 5.25, 0.0]), np.array([112.0, 5.0, 5.25, 0.0]), scene)
     assert len(straddling.rows) > len(inside.rows)
+
+
+def test_an_overtakers_body_turned_by_its_heading_counts_in_the_evs_band() -> None:
+    """rl_hard seed 9010's car: 3.2 m/s, moving over at 0.61 m/s, its centre 2.46 m across
+    the road, an overtaker; the EV's body covers 3.751-5.761 m. Turned by its heading (as
+    the env turns a body: atan(v_d / max(v_s, SLOW_SPEED))) the 5 x 2 m body reaches past
+    3.751 m, so it is in the band and held; driving straight it is not. The reach across is
+    the rotated rectangle's corners, computed here without the planner's formula."""
+    from gridmpc_env.vehicles import SLOW_SPEED
+
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config={"traffic": None, "tvs": []})
+    env.reset(seed=0)
+    sets = make_agent("smpc_fmpc", env).terminal_sets
+    band = (3.7507, 5.7611)
+    for v_d, held in ((0.613, True), (0.0, False)):
+        tvs = _tv_rows((355.5, 3.2, 2.46))
+        tvs[0, TV_COLUMN["v_d"]] = v_d
+        theta = np.arctan(v_d / max(3.2, SLOW_SPEED))
+        corners = np.array([[2.5, 1.0], [2.5, -1.0], [-2.5, 1.0], [-2.5, -1.0]])
+        across = np.max(corners @ np.array([np.sin(theta), np.cos(theta)]))  # the rotated corners' d
+        assert sets.half_across(tvs)[0] == pytest.approx(across, abs=1e-6)
+        assert (2.46 + across > band[0]) == held  # the premise: the car's body touches the band
+        reach = sets.lateral_reach(tvs, sets.stop_window(8.0))
+        scene = Obstacles(tvs, np.array([[357.0, 369.0]]), reach, 1, np.ones(1, dtype=bool))
+        assert bool(sets.relevant_ahead(343.95, 5.25, scene, band)[0]) == held
+
+
+@pytest.mark.parametrize("terminal_brake", [None, 4.0])
+def test_the_exact_set_of_a_known_end_is_the_stopping_condition_itself(terminal_brake) -> None:
+    """``terminal(exact=True)`` (the re-check of a known sequence) holds its end to the
+    stopping condition at its own speed: s_N <= rear - D(v_N), D the gap the terminal law
+    loses behind a car braking at its bound (here by simulation, no planner code). An end a
+    few centimetres inside that, which the linear rows (an inner approximation) may refuse,
+    is inside; one a few centimetres beyond it is not (rl_hard seed 9040: an end 0.14 m
+    beyond the rows, inside the exact set, refused, and the EV braked as an emergency)."""
+    env = gym.make("gridmpc-highway-v0", scenario="random_two_lane", config={"traffic": None, "tvs": []})
+    env.reset(seed=0)
+    agent = make_agent("smpc_fmpc", env, {"terminal_brake": terminal_brake, "phantoms": False})
+    sets, steps = agent.terminal_sets, agent.settings.horizon_fmpc
+    tvs = _tv_rows((160.0, 21.0, 1.75))  # ahead in the EV's lane
+    ends = np.array([[180.0, 200.0]])
+    scene = Obstacles(tvs, ends, tvs[:, [3, 3]].astype(float), 1, np.zeros(1, dtype=bool))
+    rear = 180.0 - 5.0 - agent.settings.terminal_gap  # its worst-case rear less the bodies and the gap
+    w = max(21.0 - sets.b_tv * steps * agent.dt, 0.0)
+    x0 = np.array([120.0, 22.0, 1.75, 0.0])
+    refused_by_rows = 0
+    for v in np.linspace(0.0, 24.0, 25):
+        bound = rear - _simulated_shrink(v, w, sets.terminal_brake, sets.b_tv)
+        for s, inside in ((bound - 0.03, True), (bound + 0.03, False)):
+            end = np.array([s, v, 1.75, 0.0])
+            exact = sets.terminal(x0, end, scene, exact=True)
+            assert (exact.s_excess(s, v) <= 0.0) == inside, (v, s)
+            refused_by_rows += inside and sets.terminal(x0, end, scene).s_excess(s, v) > 0.0
+    assert refused_by_rows > 0  # the premise: the rows refuse ends the exact set holds
 
 
 def test_the_qp_keeps_the_terminal_rows() -> None:
