@@ -151,7 +151,14 @@ def episode_setup(job: Job) -> tuple[str, dict[str, Any] | None, dict[str, Any]]
 def episode_log(job: Job) -> Any:
     """The episode of ``job``, driven from its seed (an :class:`~agents.episode.EpisodeLog`)."""
     scenario, overrides, _ = episode_setup(job)
-    return run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides)
+    return _named(run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides), job)
+
+
+def _named(log: Any, job: Job) -> Any:
+    """``log`` under the scenario name the run knows it by (a family cell, not its base
+    scenario), which a replay's title shows."""
+    log.scenario = job.scenario
+    return log
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -161,7 +168,7 @@ def run_job(job: Job) -> dict[str, Any]:
     try:
         scenario, overrides, described = episode_setup(job)
         row.update(described)
-        log = run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides)
+        log = _named(run_episode(scenario, job.spec or job.agent, job.seed, env_config=overrides), job)
         row.update(tvs=len(log.tv_sizes), status="ok", error="", **episode_metrics(log))
     except Exception as err:  # a crashed episode is data, not a crash of the run
         row.update(status="error", error=f"{type(err).__name__}: {err}", **{m: math.nan for m in METRICS})

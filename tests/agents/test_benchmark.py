@@ -306,6 +306,14 @@ def test_config_error_is_public() -> None:
         gridmpc_env.load_scenario("nosuch")
 
 
+def test_a_replayed_family_episode_carries_the_cells_name() -> None:
+    """A family cell's episode runs on the family's base scenario; its log (and so the
+    replay's title) names the cell the run knows it by."""
+    cell = "family:cut_in:tv_behaviour=non_reactive"
+    log = benchmark.episode_log(benchmark.Job(cell, "idm", 0, 919001))
+    assert log.scenario == cell and log.steps
+
+
 def test_failures_are_recorded_and_any_episode_replays_from_its_seed(tmp_path: Path, capsys) -> None:
     """SMPC alone runs into a TV on random_two_lane seed 2 (see test_campaign): with
     ``--record failures`` that episode is drawn, linked from summary.md, and
