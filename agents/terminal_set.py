@@ -540,7 +540,7 @@ def _linspace(stop: float, num: int) -> np.ndarray:
 def _margin(v: float, w: float, b_tv: float, b_ev: float, h: float, scale: float) -> float:
     """TerminalSets.braking_margin for one TV speed w after the horizon and one EV speed v."""
     v = max(v, 0.0)
-    excess = scale * (v * h / 2.0 + b_ev * scale * h * h / 8.0)  # _euler_excess
+    excess = scale * _euler_excess(v, b_ev * scale, h)
     stops = v**2 / (2.0 * b_ev) - (w**2 / (2.0 * b_tv) if b_tv > 0 else 0.0 * w)
     if b_ev > b_tv:
         closing = v - w
@@ -550,7 +550,8 @@ def _margin(v: float, w: float, b_tv: float, b_ev: float, h: float, scale: float
     return max(stops, 0.0) + excess
 
 
-def _euler_excess(v: np.ndarray, b: float, h: float) -> np.ndarray:
+@njit(cache=True)
+def _euler_excess(v, b: float, h: float):
     """How much further than the continuous law an EV braking at b from v may get, integrated
     by explicit Euler sub-steps of h (the env's bicycle): its s leads the continuous one by
     (v - v(t)) h / 2 at every sub-step, and it stops at most v h / 2 + b h^2 / 8 further (the
