@@ -126,7 +126,7 @@ class Failsafe:
             return "terminal_law", self.terminal_law(x0), True
         if not self.recheck(x0, scene):
             self.inputs = None
-            return "emergency", self.terminal_law(x0), False
+            return "emergency", self.emergency_law(x0), False
         applied, u = self.pop(x0)
         return applied, u, True
 
@@ -416,6 +416,21 @@ class Failsafe:
     def terminal_law(self, x) -> np.ndarray:
         """Keep the lane and brake to a standstill at ``terminal_brake`` (the safe state)."""
         return np.array([self.terminal_accel(x), self.model.lateral_hold(x, self.lane_centre(float(x[2])))])
+
+    def emergency_law(self, x) -> np.ndarray:
+        """The terminal law, unless its gentle lateral hold would carry the EV's body over a
+        road edge before it stands; then braking as it does but seeking the lane's centre
+        briskly (``lateral_seek``). Nothing is certified on an emergency step, so nothing else
+        keeps the body on the road (stock seed 21000, shielded SAC: highway-env's traffic broke
+        the certificate at d = 10.6 m on a 12 m road, the EV heading for the edge at 1.1 m/s,
+        and the hold's -0.01 rad of steering let it leave the road)."""
+        steps = math.ceil(float(self.model.speed(x)) / (self.sets.terminal_brake * self.dt)) + 1  # to a standstill
+        d = self.terminal_law_rollout(x, steps)[0][:, 2]
+        half, width = self.sets.ego_width / 2, self.sets.geometry.width
+        if np.all((d >= half) & (d <= width - half)):
+            return self.terminal_law(x)
+        seek = self.model.lateral_seek(x, self.lane_centre(float(x[2])))
+        return np.clip([self.terminal_accel(x), seek], self.model.u_min, self.model.u_max)
 
     def terminal_accel(self, x) -> float:
         """The terminal law's braking: ``terminal_brake``, or what stops the EV within the step."""

@@ -16,6 +16,8 @@ algos:
   # mass rose from 33 to 59 in validation return over 300k (docs/results/rl_pilots); PPO's 1M had, from
   # 250k on (models/runs/ppo_point_mass_seed0.png)
   sac: {timesteps: 1000000, eval_freq: 50000}
-  # sb3-contrib's TQC, a one-seed pilot against SAC at equal steps: it joins the committed
-  # baselines (with seeds 1 and 2) only if it beats both (issue 16)
-  tqc: {timesteps: 1000000, eval_freq: 50000, seeds: [0]}
+  # sb3-contrib's TQC, first a one-seed pilot (point mass, seed 0) against SAC at equal steps:
+  # from 200k to 400k steps its validation return was above every SAC seed's
+  # (docs/results/tqc_pilot.md), so its other seeds and the bicycle train too. It joins the
+  # committed baselines only if it beats both over the whole budget (issue 16)
+  tqc: {timesteps: 1000000, eval_freq: 50000}

@@ -315,3 +315,39 @@ def test_a_lane_change_with_a_car_behind_or_beside_stays_safe(scenario: str, see
     assert all(verdict.safe for verdict in log.monitor)
     assert ("emergency" not in log.applied) == certified
     assert not (log.contact and log.contact["at_fault"])
+
+
+def test_an_emergency_keeps_the_body_on_the_road_where_the_gentle_hold_would_not() -> None:
+    """Nothing is certified on an emergency step, so the emergency law alone must keep the
+    EV on the road. The state of stock seed 21000 (shielded SAC): 0.4 m inside the left
+    edge, heading for it at 1.1 m/s. Simulated on the env's own bicycle (Euler sub-steps,
+    sharing no code with the planner's model): the terminal law's gentle hold leaves the
+    road; the emergency law brakes as hard and stays on it to a standstill."""
+    from gridmpc_env.ev_models import bicycle_step, speed_limited_accel
+
+    env = gym.make("gridmpc-highway-v0", scenario="thesis_bicycle_lc")
+    agent = make_agent("smpc_fmpc", env)
+    failsafe, config = agent.failsafe, env.unwrapped.config
+    width, half = failsafe.sets.geometry.width, config.ego.width / 2
+    l_r = l_f = config.ego.length / 2
+    x0 = np.array([0.0, 20.8, width - half - 0.4, 0.075])  # s, v, d, phi
+
+    def drive(law) -> float:
+        """The highest d the body's centre reaches, braking to a standstill under ``law``."""
+        x, top, h = x0.copy(), x0[2], 1.0 / config.simulation_frequency
+        for _ in range(100):
+            u = np.clip(law(x), failsafe.model.u_min, failsafe.model.u_max)
+            for _ in range(config.substeps):
+                accel = speed_limited_accel(float(u[0]), float(x[1]), (0.0, 1e3), h)
+                x = bicycle_step(x, np.array([accel, u[1]]), h, 0.0, l_r, l_f)
+                top = max(top, x[2])
+            if x[1] <= 0.0:
+                break
+        assert x[1] <= 0.0  # it stood still
+        return float(top)
+
+    assert drive(failsafe.terminal_law) > width - half  # the premise: the hold leaves the road
+    assert failsafe.emergency_law(x0)[0] == failsafe.terminal_law(x0)[0]  # braking as hard
+    assert drive(failsafe.emergency_law) <= width - half
+    x_mid = np.array([0.0, 20.8, width / 4, 0.0])  # mid lane: the emergency is the terminal law
+    np.testing.assert_array_equal(failsafe.emergency_law(x_mid), failsafe.terminal_law(x_mid))
