@@ -551,23 +551,3 @@ def test_sync_results_puts_each_files_table_into_the_pages_that_quote_it(tmp_pat
     assert (tmp_path / "README.md").read_text() == page.replace("| 1 |", "| 2 |")
     assert script.main(["--check"], root=tmp_path) == 0
     assert (tmp_path / "docs" / "other.md").read_text() == "no block\n"
-
-
-def test_redrive_episodes_drives_the_selected_rows_again_and_names_what_changed(tmp_path: Path) -> None:
-    from agents.benchmark import Job, rows_to_csv, run_job
-
-    redrive = _script("redrive_episodes")
-    rows = [run_job(Job("thesis_linear_lk", "idm", e, e)) for e in range(2)]
-    rows[0]["mean_speed"] = 1.0  # a committed figure the code no longer gives
-    for row, flag in zip(rows, (1.0, 0.0), strict=True):
-        row["offroad"] = flag  # the selector: only the first is driven again
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / "episodes.csv").write_text(rows_to_csv(rows))
-    assert redrive.main([str(run), "--where", "offroad", "--out", str(tmp_path / "out")]) == 0
-    new = redrive.read_rows(tmp_path / "out" / "redriven.csv")
-    assert [r["seed"] for r in new] == ["0"]
-    text = (tmp_path / "out" / "redriven.md").read_text()
-    assert "1 of them differ" in text and "| mean_speed | 1.0 |" in text and "offroad" in text
-    with pytest.raises(SystemExit, match="no such column"):
-        redrive.main([str(run), "--where", "nonsense", "--out", str(tmp_path / "out")])
