@@ -268,8 +268,7 @@ class Failsafe:
         low, high = terminal.d_band
         if not (np.isfinite(low) or np.isfinite(high)):
             return True  # the thesis' set leaves d free
-        steps = math.ceil(float(self.model.speed(end)) / (self.sets.terminal_brake * self.dt)) + 1  # to a standstill
-        tail = self.terminal_law_rollout(end, steps)[0][1:, 2]
+        tail = self.terminal_law_rollout(end, self.steps_to_stand(end))[0][1:, 2]
         tol = self.settings.solver.constraint_tolerance
         return bool(np.all((tail >= low - tol) & (tail <= high + tol)))
 
@@ -424,13 +423,19 @@ class Failsafe:
         keeps the body on the road (stock seed 21000, shielded SAC: highway-env's traffic broke
         the certificate at d = 10.6 m on a 12 m road, the EV heading for the edge at 1.1 m/s,
         and the hold's -0.01 rad of steering let it leave the road)."""
-        steps = math.ceil(float(self.model.speed(x)) / (self.sets.terminal_brake * self.dt)) + 1  # to a standstill
-        d = self.terminal_law_rollout(x, steps)[0][:, 2]
+        d = self.terminal_law_rollout(x, self.steps_to_stand(x))[0][:, 2]
         half, width = self.sets.ego_width / 2, self.sets.geometry.width
         if np.all((d >= half) & (d <= width - half)):
             return self.terminal_law(x)
-        seek = self.model.lateral_seek(x, self.lane_centre(float(x[2])))
-        return np.clip([self.terminal_accel(x), seek], self.model.u_min, self.model.u_max)
+        return np.clip(self.seek_law(x, self.lane_centre(float(x[2]))), self.model.u_min, self.model.u_max)
+
+    def seek_law(self, x, centre: float) -> np.ndarray:
+        """Braking as the terminal law does, heading for ``centre`` briskly (``lateral_seek``)."""
+        return np.array([self.terminal_accel(x), self.model.lateral_seek(x, centre)])
+
+    def steps_to_stand(self, x) -> int:
+        """Steps of the terminal law's braking from x to a standstill (one more: it stands)."""
+        return math.ceil(float(self.model.speed(x)) / (self.sets.terminal_brake * self.dt)) + 1
 
     def terminal_accel(self, x) -> float:
         """The terminal law's braking: ``terminal_brake``, or what stops the EV within the step."""
@@ -454,10 +459,7 @@ class Failsafe:
         u = np.empty((n, 2))
         x[0] = x_start
         for k in range(n):
-            if centre is None:
-                law = self.terminal_law(x[k])
-            else:
-                law = np.array([self.terminal_accel(x[k]), self.model.lateral_seek(x[k], centre)])
+            law = self.terminal_law(x[k]) if centre is None else self.seek_law(x[k], centre)
             u[k] = np.clip(law, self.model.u_min, self.model.u_max)
             x[k + 1] = self.model.step(x[k], u[k])
         return x, u
