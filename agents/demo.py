@@ -13,14 +13,17 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from agents import AGENT_NAMES
 from agents import figures as fig
+from agents.atomic import write_text_atomic
 from agents.episode import EpisodeLog, run_episode
 from agents.metrics import FALLBACKS
+from agents.provenance import git_state
 
 THESIS = ("thesis_linear_lk", "thesis_bicycle_lc", "thesis_curved_two_tv")
 SNAPSHOTS = {
@@ -44,8 +47,21 @@ def lane_change_time(log: EpisodeLog) -> float | None:
     return None if arrive.size == 0 else float(arrive[0] * 0.2)
 
 
-def summary(log: EpisodeLog) -> str:
-    applied = log.applied
+@dataclass(frozen=True)
+class Figures:
+    """What one demo episode shows: the failsafe steps, the smallest bumper gap to a TV
+    overlapping the EV laterally, the first lane change's duration, the planner's time."""
+
+    scenario: str
+    agent: str
+    crashed: bool
+    failsafe_steps: int
+    min_gap: float
+    lane_change: float | None
+    planner_ms: float
+
+
+def figures_of(log: EpisodeLog) -> Figures:
     gaps = []
     ego = log.array("ego")
     for k, tvs in enumerate(log.tvs):
@@ -53,14 +69,37 @@ def summary(log: EpisodeLog) -> str:
             lateral = abs(ego[k, 1] - tv[2]) < (log.ev_size[1] + log.tv_sizes[i][1]) / 2
             if lateral:
                 gaps.append(abs(ego[k, 0] - tv[0]) - (log.ev_size[0] + log.tv_sizes[i][0]) / 2)
-    lc = lane_change_time(log)
     ms = [s.get("total_ms", np.nan) for s in log.steps]
+    return Figures(log.scenario, log.agent, bool(log.crashed), sum(a in FALLBACKS for a in log.applied),
+                   min(gaps) if gaps else float("nan"), lane_change_time(log), float(np.nanmedian(ms)))  # fmt: skip
+
+
+def summary(log: EpisodeLog) -> str:
+    f = figures_of(log)
     return (
-        f"{log.scenario:22s} {log.agent:10s} crashed={log.crashed!s:5s} "
-        f"failsafe steps={sum(a in FALLBACKS for a in applied):3d} "
-        f"min same-lane gap={min(gaps) if gaps else float('nan'):6.1f} m "
-        f"first LC={'-' if lc is None else f'{lc:.1f} s':>6s} planner ms median={np.nanmedian(ms):5.1f}"
+        f"{f.scenario:22s} {f.agent:10s} crashed={f.crashed!s:5s} failsafe steps={f.failsafe_steps:3d} "
+        f"min same-lane gap={f.min_gap:6.1f} m "
+        f"first LC={'-' if f.lane_change is None else f'{f.lane_change:.1f} s':>6s} "
+        f"planner ms median={f.planner_ms:5.1f}"
     )
+
+
+def markdown(rows: Sequence[Figures], command: str) -> str:
+    """The demo's figures as a table (``--markdown``), headed by the command that wrote it."""
+    git = git_state()
+    if git is None:
+        where = "outside a git checkout"
+    else:
+        dirty = git["uncommitted_changes"]
+        where = f"at `{git['commit'][:7]}`" + (f" with {dirty} uncommitted files" if dirty else "")
+    lines = [f"`{command}` {where}:", "",
+             "| scenario | agent | collided | steps on the failsafe | min same-lane bumper gap [m] | "
+             "first lane change [s] | planner ms per step (p50) |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for f in rows:
+        lc = "-" if f.lane_change is None else f"{f.lane_change:.1f}"
+        lines.append(f"| `{f.scenario}` | {f.agent} | {'yes' if f.crashed else 'no'} | {f.failsafe_steps} | "
+                     f"{f.min_gap:.1f} | {lc} | {f.planner_ms:.1f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 def run(scenario: str, agents: Sequence[str], out: Path, seed: int, gif: bool) -> list[EpisodeLog]:
@@ -85,6 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
+    parser.add_argument("--markdown", help="also write the figures as a markdown table to this file")
     args = parser.parse_args(argv)
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
     unknown = [a for a in agents if a not in AGENT_NAMES]
@@ -93,8 +133,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     scenarios = THESIS if args.scenario == "thesis" else (args.scenario,)
     try:
-        for scenario in scenarios:
-            run(scenario, agents, Path(args.out), args.seed, not args.no_gif)
+        out = Path(args.out)
+        logs = [log for scenario in scenarios for log in run(scenario, agents, out, args.seed, not args.no_gif)]
+        if args.markdown:
+            command = "gridmpc-demo " + " ".join(argv if argv is not None else sys.argv[1:])
+            write_text_atomic(Path(args.markdown), markdown([figures_of(log) for log in logs], command))
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

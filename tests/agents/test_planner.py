@@ -140,14 +140,23 @@ def test_idm_baseline_changes_lane_and_does_not_crash() -> None:
 def test_demo_cli_writes_the_figures(tmp_path, capsys) -> None:
     from agents import demo
 
-    code = demo.main(["--scenario", "thesis_linear_lk", "--agents", "smpc,smpc_fmpc", "--out", str(tmp_path)])
-    assert code == 0
+    table = tmp_path / "demo.md"
+    argv = ["--scenario", "thesis_linear_lk", "--agents", "smpc,smpc_fmpc", "--out", str(tmp_path),
+            "--markdown", str(table)]  # fmt: skip
+    assert demo.main(argv) == 0
     for kind in ("frames", "distances", "controls", "velocities"):
         png = tmp_path / f"thesis_linear_lk_{kind}.png"
         assert png.read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "thesis_linear_lk_smpc_fmpc.gif").read_bytes()[:3] == b"GIF"
     out = capsys.readouterr().out
     assert "smpc_fmpc  crashed=False" in out
+    # the table holds what the summary lines print, one row per episode
+    rows = [line for line in table.read_text().splitlines() if line.startswith("| `thesis_linear_lk`")]
+    assert [r.split(" | ")[1] for r in rows] == ["smpc", "smpc_fmpc"]
+    for row, printed in zip(rows, [line for line in out.splitlines() if line.startswith("thesis_linear_lk")]):
+        steps = int(printed.split("failsafe steps=")[1].split()[0])
+        gap = float(printed.split("gap=")[1].split()[0])
+        assert row.split(" | ")[2:5] == ["no", str(steps), f"{gap:.1f}"]
     assert demo.main(["--agents", "mpc", "--out", str(tmp_path)]) == 2
 
 
