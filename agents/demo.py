@@ -15,6 +15,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -84,9 +85,10 @@ def summary(log: EpisodeLog) -> str:
     )
 
 
-def markdown(rows: Sequence[Figures], command: str) -> str:
-    """The demo's figures as a table (``--markdown``), headed by the command that wrote it."""
-    git = git_state()
+def markdown(rows: Sequence[Figures], command: str, git: dict[str, Any] | None) -> str:
+    """The demo's figures as a table (``--markdown``), headed by the command that wrote it
+    and the checkout it ran (``git``: :func:`agents.provenance.git_state` before the run,
+    whose figures the run itself rewrites)."""
     if git is None:
         where = "outside a git checkout"
     else:
@@ -132,12 +134,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: unknown agent(s) {unknown} (available: {', '.join(AGENT_NAMES)})", file=sys.stderr)
         return 2
     scenarios = THESIS if args.scenario == "thesis" else (args.scenario,)
+    git = git_state()
     try:
         out = Path(args.out)
         logs = [log for scenario in scenarios for log in run(scenario, agents, out, args.seed, not args.no_gif)]
         if args.markdown:
             command = "gridmpc-demo " + " ".join(argv if argv is not None else sys.argv[1:])
-            write_text_atomic(Path(args.markdown), markdown([figures_of(log) for log in logs], command))
+            write_text_atomic(Path(args.markdown), markdown([figures_of(log) for log in logs], command, git))
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
