@@ -26,3 +26,14 @@ def test_readme_pictures_exist() -> None:
     readme = (ROOT / "README.md").read_text()
     for picture in re.findall(r"\]\((docs/img/[^)]+)\)", readme):
         assert (ROOT / picture).is_file(), picture
+
+
+def test_readme_python_examples_run(capsys) -> None:
+    """Every ```python block of the README runs as written (a newcomer copies them)."""
+    readme = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.+?)\n```", readme, flags=re.S)
+    assert len(blocks) >= 2  # the planner's loop and the shield around your own policy
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), {"__name__": "readme_example"})
+    printed = capsys.readouterr().out.splitlines()
+    assert len(printed) == len(blocks) and "the shield took over" in printed[-1]
