@@ -23,7 +23,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +31,7 @@ import numpy as np
 import gridmpc_env
 from agents.atomic import atomic_path, write_text_atomic
 from agents.bench_plots import save_figure
+from agents.provenance import git_state
 from agents.rl import (
     ALGORITHMS,
     OFF_POLICY,
@@ -209,11 +210,30 @@ def state_dir(out: Path) -> Path:
     return out.with_suffix(".state")
 
 
-def _restore(
-    cls: Any, state: Path, vec_env: Any, settings: dict[str, Any]
-) -> tuple[Any, list, dict, list, float] | None:
-    """The model, history, best, resume points and wall time an unfinished training left in
-    ``state``; None if there is none; a UserError if it was trained with other settings."""
+class Saved(NamedTuple):
+    """What an unfinished training left in its state folder."""
+
+    model: Any
+    history: list[dict[str, float]]
+    best: dict[str, float]
+    resumed: list[int]
+    """The timesteps at which the training was resumed, this time included."""
+    wall_s: float
+    code: list[dict[str, Any]]
+    """The checkout each process ran (:func:`code_record`), in order; empty for a state
+    written before trainings recorded it."""
+
+
+def code_record(timesteps: int) -> dict[str, Any]:
+    """The checkout a training process runs from ``timesteps`` on: its commit and whether
+    tracked files differ (None outside a git checkout), so that a reproduction can check
+    the same code out."""
+    return {"from_timesteps": timesteps, "git": git_state()}
+
+
+def _restore(cls: Any, state: Path, vec_env: Any, settings: dict[str, Any]) -> Saved | None:
+    """What an unfinished training left in ``state``; None if there is none; a UserError
+    if it was trained with other settings."""
     if not (state / "progress.json").is_file():
         return None
     saved = json.loads((state / "progress.json").read_text())
@@ -225,7 +245,8 @@ def _restore(
     if settings["algo"] in OFF_POLICY:
         model.load_replay_buffer(str(state / "replay_buffer.pkl"))
     resumed = [*saved["resumed"], int(model.num_timesteps)]
-    return model, saved["history"], saved["best"], resumed, float(saved["wall_s"])
+    code = [*saved.get("code", []), code_record(int(model.num_timesteps))]
+    return Saved(model, saved["history"], saved["best"], resumed, float(saved["wall_s"]), code)
 
 
 def train(
@@ -269,8 +290,9 @@ def train(
         best: dict[str, float] = {}
         resumed: list[int] = []
         wall_before = 0.0
+        code = [code_record(0)]
     else:
-        model, history, best, resumed, wall_before = saved
+        model, history, best, resumed, wall_before, code = saved
     start = time.perf_counter() - wall_before
 
     def save_state(wall_s: float) -> None:
@@ -279,7 +301,8 @@ def train(
         if algo in OFF_POLICY:
             with atomic_path(state / "replay_buffer.pkl") as tmp:
                 model.save_replay_buffer(tmp)
-        progress_doc = {"settings": settings, "history": history, "best": best, "resumed": resumed, "wall_s": wall_s}
+        progress_doc = {"settings": settings, "history": history, "best": best, "resumed": resumed, "wall_s": wall_s,
+                        "code": code}  # fmt: skip
         write_text_atomic(state / "progress.json", json.dumps(progress_doc, indent=2) + "\n")
 
     def checkpoint() -> None:
@@ -329,6 +352,7 @@ def train(
         "command": command,
         "hyperparameters": params,
         "resumed_at": resumed,
+        "code": code,
         "best": best,
         "eval": {
             "episodes": eval_episodes,

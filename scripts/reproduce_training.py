@@ -48,26 +48,39 @@ def retrain_argv(command: str, timesteps: int, out: Path) -> list[str]:
     return [a for a in argv if a != "--resume"]
 
 
-def compare(committed: Sequence[dict], again: Sequence[dict], timesteps: int) -> list[dict]:
-    """Per evaluation of the committed run up to ``timesteps``: both figures and whether
-    they agree exactly."""
-    redone = {entry["timesteps"]: entry for entry in again}
+def code_at(manifest: dict, timesteps: int) -> str:
+    """The commit the training process that reached ``timesteps`` ran (``+`` if tracked
+    files differed from it), from the manifest's ``code``; ``not recorded`` for a manifest
+    written before trainings recorded it, ``no git`` outside a checkout."""
+    runs = [entry for entry in manifest.get("code", []) if entry["from_timesteps"] < timesteps]
+    if not runs:
+        return "not recorded"
+    git = runs[-1]["git"]
+    return "no git" if git is None else git["commit"][:7] + ("+" if git["uncommitted_changes"] else "")
+
+
+def compare(committed: dict, again: dict, timesteps: int) -> list[dict]:
+    """Per evaluation of the committed manifest's run up to ``timesteps``: both figures,
+    whether they agree exactly, and the code each ran."""
+    redone = {entry["timesteps"]: entry for entry in again["eval"]["history"]}
     rows = []
-    for entry in committed:
+    for entry in committed["eval"]["history"]:
         if entry["timesteps"] > timesteps:
             break
         other = redone.get(entry["timesteps"])
         same = other is not None and all(entry[k] == other[k] for k in COMPARED)
-        rows.append({"timesteps": entry["timesteps"], "committed": entry, "again": other, "same": same})
+        code = f"{code_at(committed, entry['timesteps'])} -> {code_at(again, entry['timesteps'])}"
+        rows.append({"timesteps": entry["timesteps"], "committed": entry, "again": other, "same": same, "code": code})
     return rows
 
 
 def markdown(results: dict[str, list[dict]]) -> str:
     lines = ["# Training reproduced from the manifests", "",
              "Each model's `gridmpc-train` command (from its manifest) run again up to the budget shown "
-             "(`python scripts/reproduce_training.py`): every validation both runs made, committed -> again.", "",
-             "| model | steps | mean return | collisions | off road | mean speed [m/s] | same |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+             "(`python scripts/reproduce_training.py`): every validation both runs made, committed -> again, "
+             "and the commit each training process ran (`+`: with uncommitted changes).", "",
+             "| model | steps | mean return | collisions | off road | mean speed [m/s] | same | code |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for name, rows in results.items():
         for row in rows:
             a, b = row["committed"], row["again"] or {}
@@ -77,7 +90,8 @@ def markdown(results: dict[str, list[dict]]) -> str:
 
             lines.append(f"| {name} | {row['timesteps']} | {pair('mean_return', '.4f')} | "
                          f"{pair('collision_rate', '.0%')} | {pair('offroad_rate', '.0%')} | "
-                         f"{pair('mean_speed', '.3f')} | {'yes' if row['same'] else '**no**'} |")  # fmt: skip
+                         f"{pair('mean_speed', '.3f')} | {'yes' if row['same'] else '**no**'} | "
+                         f"{row['code']} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -93,8 +107,7 @@ def retrain(path: Path, timesteps: int, scratch: Path) -> list[dict] | None:
         if subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT) != 0:
             print(out.with_suffix(".log").read_text()[-2000:], file=sys.stderr)
             return None
-    again = json.loads(out.with_suffix(".json").read_text())["eval"]["history"]
-    return compare(history, again, timesteps)
+    return compare(manifest, json.loads(out.with_suffix(".json").read_text()), timesteps)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

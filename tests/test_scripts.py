@@ -437,7 +437,12 @@ def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_
     page = tmp_path / "again.md"
     assert script.main([str(out.with_suffix(".json")), "--timesteps", "128", "--markdown", str(page)]) == 0
     rows = [line for line in page.read_text().splitlines() if line.startswith("| ppo_tiny |")]
-    assert len(rows) == 2 and all(row.endswith("| yes |") for row in rows)  # evaluations at 64 and 128 steps
+    # evaluations at 64 and 128 steps, both trainings from this checkout
+    from agents.provenance import git_state
+
+    git = git_state()
+    here = "no git" if git is None else git["commit"][:7] + ("+" if git["uncommitted_changes"] else "")
+    assert len(rows) == 2 and all(row.endswith(f"| yes | {here} -> {here} |") for row in rows)
     twin = tmp_path / "twin" / "ppo_tiny_b.json"  # the same run under another name: two retrainings at once
     twin.parent.mkdir()
     twin.write_text(out.with_suffix(".json").read_text())
@@ -447,9 +452,12 @@ def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_
     assert together.read_text() == page.read_text() + page.read_text().split("|---|\n", 1)[1].replace(
         "| ppo_tiny |", "| ppo_tiny_b |")  # fmt: skip
     manifest = json.loads(out.with_suffix(".json").read_text())
+    del manifest["code"]  # a manifest from before trainings recorded their checkout
     manifest["command"] = manifest["command"].replace("--seed 5", "--seed 6")  # another seed: another history
     out.with_suffix(".json").write_text(json.dumps(manifest))
-    assert script.main([str(out.with_suffix(".json")), "--timesteps", "128"]) == 1
+    assert script.main([str(out.with_suffix(".json")), "--timesteps", "128", "--markdown", str(page)]) == 1
+    assert all(line.endswith(f"| **no** | not recorded -> {here} |")
+               for line in page.read_text().splitlines() if line.startswith("| ppo_tiny |"))  # fmt: skip
 
 
 def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> None:

@@ -312,6 +312,10 @@ def test_an_interrupted_training_resumes_from_its_last_evaluation(tmp_path: Path
     assert train.main([*argv, "--resume"]) == 0
     manifest = json.loads(out.with_suffix(".json").read_text())
     assert manifest["timesteps"] == 64 and manifest["resumed_at"] == [32]
+    # each process's checkout, so that a reproduction can check the same code out
+    from agents.provenance import git_state
+
+    assert manifest["code"] == [{"from_timesteps": 0, "git": git_state()}, {"from_timesteps": 32, "git": git_state()}]
     assert [h["timesteps"] for h in manifest["eval"]["history"]] == [32, 64]
     assert not train.state_dir(out).exists()  # finished: the manifest holds the history
     # a state of other settings is refused, naming it
