@@ -7,7 +7,11 @@ and ``reset()``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import hashlib
+import importlib
+import importlib.util
+import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +23,12 @@ from gridmpc_env._validation import deep_merge
 AGENT_NAMES = ("smpc", "smpc_fmpc", "idm", "ppo", "sac")
 """The planner alone, the planner guarded by the FMPC, highway-env's IDM / MOBIL, and the
 committed PPO / SAC baselines (``models/<algo>_<ev model>.onnx``, run with onnxruntime).
-Any trained model is ``sb3:<path.zip>`` (with the ``rl`` extra)."""
+Any trained model is ``sb3:<path.zip>`` (with the ``rl`` extra), your own agent
+``py:<module>:<factory>``."""
 SB3_PREFIX = "sb3:"
+PY_PREFIX = "py:"
+"""``py:<module or file.py>:<factory>``: your own agent, ``factory(env)`` returning an object
+with ``predict`` and ``reset`` (:func:`python_factory`)."""
 
 
 SHIELD_PREFIX = "shield:"
@@ -38,6 +46,45 @@ def split_settings(name: str) -> tuple[str, dict[str, Any]]:
     while k > 1 and "=" in parts[k - 1]:
         k -= 1
     return ":".join(parts[:k]), parse_overrides(parts[k:], f"agent '{name}':")
+
+
+def python_factory(name: str) -> Callable[[gym.Env], Any]:
+    """The factory of ``py:<module>:<factory>`` or ``py:<path/file.py>:<factory>``,
+    imported; a ValueError names the part that is missing (a module is looked up on the
+    Python path, a file relative to the working folder)."""
+    target, _, attr = name[len(PY_PREFIX) :].rpartition(":")
+    if not target or not attr:
+        raise ValueError(f"agent '{name}': give py:<module or file.py>:<factory>, e.g. py:my_agents.py:make_agent")
+    if target.endswith(".py"):
+        path = Path(target).expanduser().resolve()
+        if not path.is_file():
+            raise ValueError(f"agent '{name}': no file '{target}'")
+        key = f"gridmpc_user_agent_{path.stem}_{hashlib.sha256(str(path).encode()).hexdigest()[:12]}"
+        module = sys.modules.get(key)  # loaded once a process, as an imported module is
+        if module is None:
+            spec = importlib.util.spec_from_file_location(key, path)
+            assert spec is not None and spec.loader is not None
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            sys.modules[key] = module
+    else:
+        try:
+            module = importlib.import_module(target)
+        except ModuleNotFoundError as err:
+            raise ValueError(f"agent '{name}': no module '{target}' on the Python path ({err})") from None
+    factory = getattr(module, attr, None)
+    if not callable(factory):
+        raise ValueError(f"agent '{name}': '{target}' has no callable '{attr}'")
+    return factory
+
+
+def python_source(name: str) -> Path | None:
+    """The file a ``py:`` agent's factory comes from (what a run records), None if it has none."""
+    target = name[len(PY_PREFIX) :].rpartition(":")[0]
+    if target.endswith(".py"):
+        return Path(target).expanduser().resolve()
+    spec = importlib.util.find_spec(target)
+    return Path(spec.origin) if spec is not None and spec.origin else None
 
 
 def check_agent_name(name: str) -> None:
@@ -64,8 +111,12 @@ def check_agent_name(name: str) -> None:
         if not name[len(SB3_PREFIX) :]:
             raise ValueError("agent 'sb3:' needs a model path, e.g. sb3:models/ppo_point_mass.zip")
         return
+    if name.startswith(PY_PREFIX):
+        python_factory(name)
+        return
     if name not in AGENT_NAMES:
-        raise ValueError(f"unknown agent '{name}' (available: {', '.join(AGENT_NAMES)}, or sb3:<model.zip>)")
+        raise ValueError(f"unknown agent '{name}' (available: {', '.join(AGENT_NAMES)}, sb3:<model.zip> or "
+                         "py:<module>:<factory>)")  # fmt: skip
 
 
 def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] | PlannerSettings | None = None):
@@ -74,7 +125,8 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
     Args:
         name: ``smpc`` (SMPC only), ``smpc_fmpc`` (SMPC guarded by the FMPC), ``idm``,
             ``ppo`` / ``sac`` (the committed baselines for the env's EV model),
-            ``sb3:<model.zip>`` (a model trained for another env interface is refused) or
+            ``sb3:<model.zip>`` (a model trained for another env interface is refused),
+            ``py:<module or file.py>:<factory>`` (your own: ``factory(env)``) or
             ``shield:<agent>`` (any of those but smpc_fmpc, guarded by the FMPC); ``smpc``,
             ``smpc_fmpc`` and ``shield:<agent>`` take planner settings after the name
             (``shield:sac:shield_search=2``), as ``config`` does.
@@ -103,6 +155,12 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
         from agents.rl import SB3Agent
 
         return SB3Agent(name[len(SB3_PREFIX) :], env)
+    if name.startswith(PY_PREFIX):
+        agent = python_factory(name)(env)
+        if not (callable(getattr(agent, "predict", None)) and callable(getattr(agent, "reset", None))):
+            raise ValueError(f"agent '{name}': its factory returned an '{type(agent).__name__}', which lacks "
+                             "predict(obs, ...) -> (action, state) or reset()")  # fmt: skip
+        return agent
     if name in ("ppo", "sac"):  # the committed baselines run through onnxruntime: no torch needed
         from agents.onnx_policy import OnnxAgent
         from agents.rl import baseline_path
@@ -131,11 +189,14 @@ def _planner_settings(name: str, env: gym.Env, config: Any) -> PlannerSettings:
 
 __all__ = [
     "AGENT_NAMES",
+    "PY_PREFIX",
     "SB3_PREFIX",
     "SHIELD_PREFIX",
     "PlannerSettings",
     "check_agent_name",
     "load_agent_config",
     "make_agent",
+    "python_factory",
+    "python_source",
     "split_settings",
 ]

@@ -30,7 +30,17 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from agents import AGENT_NAMES, SB3_PREFIX, SHIELD_PREFIX, check_agent_name, provenance, replay, split_settings
+from agents import (
+    AGENT_NAMES,
+    PY_PREFIX,
+    SB3_PREFIX,
+    SHIELD_PREFIX,
+    check_agent_name,
+    provenance,
+    python_source,
+    replay,
+    split_settings,
+)
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
 from agents.episode import run_episode
@@ -407,7 +417,8 @@ def _epilog() -> str:
         f"bound presets: {names(available('tv_bounds'))})",
         f"stock envs: {names(STOCK_IDS)} (highway-env's own traffic; options as <id>:lanes_count=3)",
         f"suites:     {names(available('benchmarks'))}",
-        f"agents:     {names(AGENT_NAMES)}, sb3:<model.zip>, shield:<agent> (the FMPC guarding it)",
+        f"agents:     {names(AGENT_NAMES)}, sb3:<model.zip>, py:<module or file.py>:<factory> (your own: "
+        "factory(env) -> an agent with predict and reset), shield:<agent> (the FMPC guarding it)",
         "            (planner settings after smpc, smpc_fmpc or shield:<agent>: shield:sac:shield_search=2)",
         "",
         "a run writes into --out: episodes.csv (one row per episode: collisions, at-fault class, monitor",
@@ -429,7 +440,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--scenarios", help="comma-separated scenario names or YAML paths (overrides the suite)")
     parser.add_argument(
         "--agents",
-        help=f"comma-separated, from {', '.join(AGENT_NAMES)}, sb3:<model.zip> or shield:<agent> (overrides the suite)",
+        help=f"comma-separated, from {', '.join(AGENT_NAMES)}, sb3:<model.zip>, py:<module>:<factory> or "
+        "shield:<agent> (overrides the suite)",
     )
     parser.add_argument("--episodes", type=int, help="episodes per scenario and agent (suite's, else 5)")
     parser.add_argument("--seed", type=int, help="seed of the first episode (suite's, else 0)")
@@ -524,6 +536,10 @@ def absolute_model(agent: str) -> str:
         return SHIELD_PREFIX + absolute_model(agent[len(SHIELD_PREFIX) :])
     if agent.startswith(SB3_PREFIX):
         return SB3_PREFIX + str(Path(agent[len(SB3_PREFIX) :]).expanduser().resolve())
+    if agent.startswith(PY_PREFIX):
+        target, _, factory = agent[len(PY_PREFIX) :].rpartition(":")
+        if target.endswith(".py"):
+            return f"{PY_PREFIX}{Path(target).expanduser().resolve()}:{factory}"
     return agent
 
 
@@ -533,8 +549,11 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> dict[str, 
     inner = [split_settings(a)[0].removeprefix(SHIELD_PREFIX) for a in agents]
     learned = list(dict.fromkeys(a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")))
     used: dict[str, set[Path]] = {agent: set() for agent in learned}
+    # your own agents' source files, recorded as a model's are (their code is what ran)
+    own = {agent: [source] for agent in dict.fromkeys(inner) if agent.startswith(PY_PREFIX)
+           for source in [python_source(agent)] if source is not None}  # fmt: skip
     if not learned:
-        return {}
+        return own
     from agents.onnx_policy import OnnxAgent
     from agents.rl import ModelError, SB3Agent, baseline_path
 
@@ -562,7 +581,7 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> dict[str, 
                     raise UserError(f"agent '{agent}' on scenario '{scenario}'{where}: {err}") from None
                 used[agent].add(model.resolve())
             env.close()
-    return {agent: sorted(paths) for agent, paths in used.items()}
+    return {**{agent: sorted(paths) for agent, paths in used.items()}, **own}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

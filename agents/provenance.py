@@ -64,9 +64,8 @@ def git_state(root: Path = ROOT) -> dict[str, Any] | None:
 
 def model_record(model: Path) -> dict[str, Any]:
     """A model's files (name -> SHA-256) and the training its manifest records."""
-    files = {}  # what ran is the .onnx (ppo / sac) or the .zip (sb3:); the .json carries the training
-    for suffix in MODEL_SUFFIXES:
-        path = model.with_suffix(suffix)
+    files = {}  # what ran is the .onnx (ppo / sac), the .zip (sb3:) or the .py (py:); the .json carries the training
+    for path in [model] if model.suffix == ".py" else [model.with_suffix(s) for s in MODEL_SUFFIXES]:
         if path.is_file():
             files[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
     committed = models_dir().resolve()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 from pathlib import Path
 
@@ -347,3 +348,45 @@ def test_failures_are_recorded_and_any_episode_replays_from_its_seed(tmp_path: P
         frames = windowed.n_frames
         assert abs(frames - (end - start) / (2 * 0.2)) <= 2 and full.n_frames > frames
     assert replay.failure_window(rows[0]) is None or replay.is_failure(rows[0])
+
+
+USER_AGENTS = """
+from agents import make_agent
+
+def make_idm(env):  # your own agent: here IDM / MOBIL under another name
+    return make_agent("idm", env)
+
+def make_nothing(env):
+    return object()
+"""
+
+
+def test_your_own_agent_runs_by_file_and_factory(tmp_path: Path, monkeypatch, capsys) -> None:
+    """``py:<file.py>:<factory>`` drives as the agent its factory builds (here IDM / MOBIL,
+    so its rows are idm's), in worker processes too and behind the shield; the run
+    records the file's SHA-256; a missing file, factory or method is one line naming it."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my_agents.py").write_text(USER_AGENTS)
+    agents = "idm,py:my_agents.py:make_idm,shield:py:my_agents.py:make_idm"
+    argv = ["--scenarios", "random_two_lane", "--agents", agents, "--episodes", "2", "--seed", "5", "--workers", "2",
+            "--no-plots", "--out", "run"]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    rows = _rows(tmp_path / "run")
+    timeless = lambda agent: [{k: v for k, v in r.items() if k != "agent" and not k.startswith("planner_ms")}  # noqa: E731
+                              for r in rows if r["agent"] == agent]  # fmt: skip
+    assert len(timeless("idm")) == 2 and timeless("py:my_agents.py:make_idm") == timeless("idm")
+    assert {r["status"] for r in rows} == {"ok"} and len(timeless("shield:py:my_agents.py:make_idm")) == 2
+    (record,) = json.loads((tmp_path / "run" / "run.json").read_text())["invocations"][0]["models"][
+        "py:my_agents.py:make_idm"]  # fmt: skip
+    assert record["sha256"] == {"my_agents.py": hashlib.sha256(USER_AGENTS.encode()).hexdigest()}
+    for agent, message in [("py:nope.py:make_idm", "no file 'nope.py'"),
+                           ("py:my_agents.py:make_ppo", "'my_agents.py' has no callable 'make_ppo'"),
+                           ("py:no_such_module:make", "no module 'no_such_module'"),
+                           ("py:make_idm", "give py:<module or file.py>:<factory>")]:  # fmt: skip
+        assert benchmark.main([*argv[:3], agent, *argv[4:-1], f"bad_{len(message)}"]) == 2
+        assert message in capsys.readouterr().err
+    from agents import make_agent
+    from gridmpc_env.registration import make_env
+
+    with pytest.raises(ValueError, match="its factory returned an 'object', which lacks predict"):
+        make_agent("py:my_agents.py:make_nothing", make_env("random_two_lane"))
