@@ -19,5 +19,10 @@ algos:
   # sb3-contrib's TQC, first a one-seed pilot (point mass, seed 0) against SAC at equal steps:
   # from 200k to 400k steps its validation return was above every SAC seed's
   # (docs/results/tqc_pilot.md), so its other seeds and the bicycle train too. It joins the
-  # committed baselines only if it beats both over the whole budget (issue 16)
+  # committed baselines only if it beats both over the whole budget (issue 16).
+  # Decision rule, declared at 750k steps (before the 1M result): the pilot goes on to its
+  # other seeds only if its best validation return over the 1M budget is above the best of
+  # every SAC seed of the point mass (69.8, 74.7, 71.9); else it is within SAC's seed spread
+  # and stops there. With three seeds, TQC replaces SAC only if its mean best return is above
+  # SAC's mean and its collision rate at the best checkpoint is not higher.
   tqc: {timesteps: 1000000, eval_freq: 50000}
