@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -437,12 +438,15 @@ def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_
     page = tmp_path / "again.md"
     assert script.main([str(out.with_suffix(".json")), "--timesteps", "128", "--markdown", str(page)]) == 0
     rows = [line for line in page.read_text().splitlines() if line.startswith("| ppo_tiny |")]
-    # evaluations at 64 and 128 steps, both trainings from this checkout
+    # evaluations at 64 and 128 steps; the code column names what each training ran: this
+    # process's checkout ("no git" for an installed package) -> the retraining's (run from
+    # the project folder, a checkout where there is one)
     from agents.provenance import git_state
 
     git = git_state()
     here = "no git" if git is None else git["commit"][:7] + ("+" if git["uncommitted_changes"] else "")
-    assert len(rows) == 2 and all(row.endswith(f"| yes | {here} -> {here} |") for row in rows)
+    code = re.compile(rf"\| yes \| {re.escape(here)} -> (no git|[0-9a-f]{{7}}\+?) \|$")
+    assert len(rows) == 2 and all(code.search(row) for row in rows)
     twin = tmp_path / "twin" / "ppo_tiny_b.json"  # the same run under another name: two retrainings at once
     twin.parent.mkdir()
     twin.write_text(out.with_suffix(".json").read_text())
@@ -456,7 +460,7 @@ def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_
     manifest["command"] = manifest["command"].replace("--seed 5", "--seed 6")  # another seed: another history
     out.with_suffix(".json").write_text(json.dumps(manifest))
     assert script.main([str(out.with_suffix(".json")), "--timesteps", "128", "--markdown", str(page)]) == 1
-    assert all(line.endswith(f"| **no** | not recorded -> {here} |")
+    assert all(re.search(r"\| \*\*no\*\* \| not recorded -> (no git|[0-9a-f]{7}\+?) \|$", line)
                for line in page.read_text().splitlines() if line.startswith("| ppo_tiny |"))  # fmt: skip
 
 
