@@ -25,4 +25,6 @@ algos:
   # every SAC seed of the point mass (69.8, 74.7, 71.9); else it is within SAC's seed spread
   # and stops there. With three seeds, TQC replaces SAC only if its mean best return is above
   # SAC's mean and its collision rate at the best checkpoint is not higher.
+  # At 1M: best 74.82 at 800k against SAC's 74.74, passed by 0.07 (docs/rl.md): the point
+  # mass's seeds 1 and 2 train next (this file's order); the bicycle's wait for their decision.
   tqc: {timesteps: 1000000, eval_freq: 50000}
