@@ -153,7 +153,8 @@ def test_demo_cli_writes_the_figures(tmp_path, capsys) -> None:
     # the table holds what the summary lines print, one row per episode
     rows = [line for line in table.read_text().splitlines() if line.startswith("| `thesis_linear_lk`")]
     assert [r.split(" | ")[1] for r in rows] == ["smpc", "smpc_fmpc"]
-    for row, printed in zip(rows, [line for line in out.splitlines() if line.startswith("thesis_linear_lk")]):
+    printed_lines = [line for line in out.splitlines() if line.startswith("thesis_linear_lk")]
+    for row, printed in zip(rows, printed_lines, strict=True):
         steps = int(printed.split("failsafe steps=")[1].split()[0])
         gap = float(printed.split("gap=")[1].split()[0])
         assert row.split(" | ")[2:5] == ["no", str(steps), f"{gap:.1f}"]
