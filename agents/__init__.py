@@ -48,11 +48,17 @@ def split_settings(name: str) -> tuple[str, dict[str, Any]]:
     return ":".join(parts[:k]), parse_overrides(parts[k:], f"agent '{name}':")
 
 
+def split_python(name: str) -> tuple[str, str]:
+    """``(module or file.py, factory)`` of a ``py:`` agent name."""
+    target, _, attr = name[len(PY_PREFIX) :].rpartition(":")
+    return target, attr
+
+
 def python_factory(name: str) -> Callable[[gym.Env], Any]:
     """The factory of ``py:<module>:<factory>`` or ``py:<path/file.py>:<factory>``,
     imported; a ValueError names the part that is missing (a module is looked up on the
     Python path, a file relative to the working folder)."""
-    target, _, attr = name[len(PY_PREFIX) :].rpartition(":")
+    target, attr = split_python(name)
     if not target or not attr:
         raise ValueError(f"agent '{name}': give py:<module or file.py>:<factory>, e.g. py:my_agents.py:make_agent")
     if target.endswith(".py"):
@@ -80,7 +86,7 @@ def python_factory(name: str) -> Callable[[gym.Env], Any]:
 
 def python_source(name: str) -> Path | None:
     """The file a ``py:`` agent's factory comes from (what a run records), None if it has none."""
-    target = name[len(PY_PREFIX) :].rpartition(":")[0]
+    target = split_python(name)[0]
     if target.endswith(".py"):
         return Path(target).expanduser().resolve()
     spec = importlib.util.find_spec(target)
@@ -198,5 +204,6 @@ __all__ = [
     "make_agent",
     "python_factory",
     "python_source",
+    "split_python",
     "split_settings",
 ]

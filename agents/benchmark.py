@@ -39,6 +39,7 @@ from agents import (
     provenance,
     python_source,
     replay,
+    split_python,
     split_settings,
 )
 from agents.atomic import write_text_atomic
@@ -537,7 +538,7 @@ def absolute_model(agent: str) -> str:
     if agent.startswith(SB3_PREFIX):
         return SB3_PREFIX + str(Path(agent[len(SB3_PREFIX) :]).expanduser().resolve())
     if agent.startswith(PY_PREFIX):
-        target, _, factory = agent[len(PY_PREFIX) :].rpartition(":")
+        target, factory = split_python(agent)
         if target.endswith(".py"):
             return f"{PY_PREFIX}{Path(target).expanduser().resolve()}:{factory}"
     return agent
@@ -550,8 +551,8 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> dict[str, 
     learned = list(dict.fromkeys(a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")))
     used: dict[str, set[Path]] = {agent: set() for agent in learned}
     # your own agents' source files, recorded as a model's are (their code is what ran)
-    own = {agent: [source] for agent in dict.fromkeys(inner) if agent.startswith(PY_PREFIX)
-           for source in [python_source(agent)] if source is not None}  # fmt: skip
+    sources = {agent: python_source(agent) for agent in inner if agent.startswith(PY_PREFIX)}
+    own = {agent: [source] for agent, source in sources.items() if source is not None}
     if not learned:
         return own
     from agents.onnx_policy import OnnxAgent
