@@ -83,8 +83,9 @@ def _from_root(path: Path) -> Path:
     return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
 
 
-ALGO_KEYS = {"timesteps", "eval_freq", "set", "seeds"}
-"""Keys of an algorithm's entry; ``seeds`` overrides the config's (a one-seed pilot)."""
+ALGO_KEYS = {"timesteps", "eval_freq", "set", "seeds", "ego_models"}
+"""Keys of an algorithm's entry; ``seeds`` and ``ego_models`` override the config's (a
+one-seed pilot, or an algorithm whose other EV model waits for a decision)."""
 
 
 def load_runs(config: Path) -> list[Run]:
@@ -94,10 +95,13 @@ def load_runs(config: Path) -> list[Run]:
         unknown = sorted(set(spec) - ALGO_KEYS)
         if unknown:
             raise SystemExit(f"error: {config}: algos.{algo}: unknown key(s) {unknown} (valid: {sorted(ALGO_KEYS)})")
+        stray = sorted(set(spec.get("ego_models", [])) - set(data["ego_models"]))
+        if stray:
+            raise SystemExit(f"error: {config}: algos.{algo}.ego_models: {stray} not in {data['ego_models']}")
     return [
         Run(algo, ego, int(seed), int(spec["timesteps"]), int(spec["eval_freq"]), int(data["eval_episodes"]),
             str(data["scenario"]), out, tuple((k, json.dumps(v)) for k, v in (spec.get("set") or {}).items()))
-        for algo, spec in data["algos"].items() for ego in data["ego_models"]
+        for algo, spec in data["algos"].items() for ego in spec.get("ego_models", data["ego_models"])
         for seed in spec.get("seeds", data["seeds"])
     ]  # fmt: skip
 

@@ -214,7 +214,7 @@ def test_pilot_compare_puts_the_pilot_beside_each_groups_seeds_at_equal_steps(tm
         pilot_compare.main([str(tmp_path / "missing.zip"), "--against", f"sac={tmp_path}/sac_seed0.zip"])
 
 
-def test_train_baselines_takes_an_algorithms_own_seeds_and_refuses_unknown_keys(tmp_path: Path, capsys) -> None:
+def test_train_baselines_takes_an_algos_own_seeds_and_evs_and_refuses_unknown_keys(tmp_path: Path, capsys) -> None:
     driver = _script("train_baselines")
     config = tmp_path / "plan.yaml"
     plan = {"scenario": "mixture", "out": str(tmp_path), "ego_models": ["point_mass", "bicycle"], "seeds": [0, 1, 2],
@@ -229,6 +229,14 @@ def test_train_baselines_takes_an_algorithms_own_seeds_and_refuses_unknown_keys(
     with pytest.raises(SystemExit, match=r"algos.tqc: unknown key\(s\) \['seed'\]"):
         driver.load_runs(config)
     del plan["algos"]["tqc"]["seed"]
+    plan["algos"]["tqc"]["ego_models"] = ["point_mass"]  # the bicycle waits for the point mass's decision
+    config.write_text(json.dumps(plan))
+    assert [r.name for r in driver.load_runs(config) if r.algo == "tqc"] == ["tqc_point_mass_seed0"]
+    plan["algos"]["tqc"]["ego_models"] = ["unicycle"]
+    config.write_text(json.dumps(plan))
+    with pytest.raises(SystemExit, match=r"algos.tqc.ego_models: \['unicycle'\] not in \['point_mass', 'bicycle'\]"):
+        driver.load_runs(config)
+    del plan["algos"]["tqc"]["ego_models"]
     config.write_text(json.dumps(plan))
     with pytest.raises(SystemExit) as stop:
         driver.main(["--config", str(config), "--report", "--algos", "td3"])

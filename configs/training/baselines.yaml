@@ -26,5 +26,5 @@ algos:
   # and stops there. With three seeds, TQC replaces SAC only if its mean best return is above
   # SAC's mean and its collision rate at the best checkpoint is not higher.
   # At 1M: best 74.82 at 800k against SAC's 74.74, passed by 0.07 (docs/rl.md): the point
-  # mass's seeds 1 and 2 train next (this file's order); the bicycle's wait for their decision.
-  tqc: {timesteps: 1000000, eval_freq: 50000}
+  # mass's seeds 1 and 2 train next; the bicycle's wait for their decision (ego_models below).
+  tqc: {timesteps: 1000000, eval_freq: 50000, ego_models: [point_mass]}
