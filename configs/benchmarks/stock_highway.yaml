@@ -6,8 +6,9 @@
 # (highway-env's ego is a bicycle; the road observation fits any lane count), as does
 # `sb3:models/ppo_bicycle.zip` for PPO. Every RL agent raw and behind the shield, with and
 # without the search (issue 16).
-# Seeds 22000-22019 for the next run (declared in docs/safety.md): the declared run on
-# 20000-20019 is in docs/results/runs/stock, the SAC --select chose (raw and shielded) on
+# Seeds 23000-23019 for the next run (declared in docs/safety.md): the declared run on
+# 22000-22019 with the models committed now is in docs/results/runs/stock_22000, the one on
+# 20000-20019 in docs/results/runs/stock, the SAC --select chose (raw and shielded) on
 # 21000-21019 in stock_sac_21000, the earlier ones on 0-19 in stock_0 / stock_rl_0; all have
 # been looked at.
 # highway-env's traffic keeps no declared TV bounds: no monitor here; collisions carry the
@@ -20,5 +21,5 @@ scenarios:
   - "highway-v0:lanes_count=4:vehicles_density=1.5"
 agents: [smpc_fmpc, smpc, idm, ppo, shield:ppo, shield:ppo:shield_search=2, sac, shield:sac, shield:sac:shield_search=2, sb3:models/ppo_bicycle.zip, shield:sb3:models/ppo_bicycle.zip, shield:idm]
 episodes: 20
-seed: 22000
+seed: 23000
 workers: 2
