@@ -66,6 +66,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     distances = sorted(d for d in (number(r, "min_distance") for r in ok) if math.isfinite(d))
     speeds = [number(r, "mean_speed") for r in ok]
     emergency = [e for e in (number(r, "emergency_steps") for r in ok) if math.isfinite(e)]
+    lost = [e for e in (number(r, "certificate_lost_steps") for r in ok) if math.isfinite(e)]
     return {
         "episodes": len(rows),
         "errors": len(rows) - len(ok),
@@ -83,6 +84,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "median_min_distance": distances[len(distances) // 2] if distances else math.nan,
         "emergency_episodes": sum(e > 0 for e in emergency) if emergency else math.nan,
         "emergency_steps": sum(emergency) if emergency else math.nan,
+        "certificate_lost_episodes": sum(e > 0 for e in lost) if lost else math.nan,
         "failsafe_rate": _mean([number(r, "failsafe_rate") for r in ok]),
         "rms_jerk": _mean([number(r, "rms_jerk") for r in ok]),
         "start_redraws": sum(number(r, "start_redraws") for r in ok),

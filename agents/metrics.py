@@ -16,7 +16,7 @@ METRICS = (
     "tvs_overtaken", "tv_lane_changes", "min_gap", "min_distance", "min_ttc",
     "rms_accel", "rms_jerk", "rms_lateral_rate", "smpc_feasible_rate", "fmpc_feasible_rate", "failsafe_rate",
     "intervention_rate", "limited_rate", "emergency_rate", "emergency_steps", "uncertified_steps", "monitor_violations",
-    "first_violation_time",
+    "certificate_lost_steps", "first_violation_time",
     "start_redraws", "placement_redraws",
     "planner_ms_p50", "planner_ms_p95", "planner_ms_max",
 )  # fmt: skip
@@ -47,6 +47,10 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
       failsafe behind them: before the first is certified, and every ``emergency`` step
       (neither the FMPC, its re-plan nor the stored failsafe re-checked on this observation
       is valid); NaN for other agents. The planner's own verdict: the monitor checks it.
+    - ``certificate_lost_steps``: those of them after the first certified step. Recursive
+      feasibility (thesis 3.6) promises none: each is a step whose failsafe the world broke
+      (a TV beyond its declared bounds, a car first seen too close) or a planner fault.
+      The steps before the first certificate are a start the planner was handed.
     - ``monitor_violations``: steps at which the fallback the agent committed to (full
       braking in its lane for agents without one) could hit a TV it would be blamed for
       (``gridmpc_env.safety.monitor``); ``first_violation_time`` [s] of the first.
@@ -116,6 +120,7 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
         emergency_rate=float(applied.count("emergency") / steps_n) if guarded else math.nan,
         emergency_steps=float(applied.count("emergency")) if guarded else math.nan,
         uncertified_steps=float(invariant.count(False)) if invariant else math.nan,
+        certificate_lost_steps=float(_after_first_certificate(invariant).count(False)) if invariant else math.nan,
         planner_ms_p50=float(np.median(ms)) if ms.size else math.nan,
         planner_ms_p95=float(np.percentile(ms, 95)) if ms.size else math.nan,
         planner_ms_max=float(ms.max()) if ms.size else math.nan,
@@ -126,6 +131,11 @@ def episode_metrics(log: EpisodeLog) -> dict[str, Any]:
     out.update(_monitor_figures(log))
     out["collision_cause"] = _collision_cause(log)
     return {name: out[name] for name in (*METRICS, *LABELS)}
+
+
+def _after_first_certificate(certified: list[bool]) -> list[bool]:
+    """The steps from the first certified one on (none if no step was certified)."""
+    return certified[certified.index(True) :] if True in certified else []
 
 
 def _body_figures(log: EpisodeLog) -> dict[str, float]:

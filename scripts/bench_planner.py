@@ -149,7 +149,7 @@ PRESETS = ("thesis_linear_lk", "thesis_bicycle_lc", "thesis_curved_two_tv")
 """The thesis' scenarios, on which a change of speed must keep the applied actions (to 1e-6)."""
 HARD_FAMILIES = ("cut_in", "braking", "jam_tail", "dense", "mixed")
 DECISION_COUNTS = ("collision", "collision_at_fault", "monitor_violations", "emergency_steps", "uncertified_steps",
-                   "failsafe_rate", "smpc_feasible_rate", "fmpc_feasible_rate")  # fmt: skip
+                   "certificate_lost_steps", "failsafe_rate", "smpc_feasible_rate", "fmpc_feasible_rate")  # fmt: skip
 """Per-episode counts (and rates of counts) that a change of speed must keep."""
 
 

@@ -46,6 +46,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     mean = lambda key: sum(number(r, key) for r in ok) / len(ok) if ok else math.nan  # noqa: E731
     fmpc = [number(r, "fmpc_feasible_rate") for r in ok if math.isfinite(number(r, "fmpc_feasible_rate"))]
     uncertified = [number(r, "uncertified_steps") for r in ok if math.isfinite(number(r, "uncertified_steps"))]
+    lost = [number(r, "certificate_lost_steps") for r in ok if math.isfinite(number(r, "certificate_lost_steps"))]
     return {
         "episodes": t["episodes"],
         "errors": t["errors"],
@@ -59,6 +60,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
         "smpc_feasible_rate": mean("smpc_feasible_rate"),
         "fmpc_feasible_rate": sum(fmpc) / len(fmpc) if fmpc else math.nan,
         "uncertified_steps": sum(uncertified) if uncertified else math.nan,
+        "certificate_lost_steps": sum(lost) if lost else math.nan,
         "violation_episodes": t["violation_episodes"],
         "mean_speed": mean("mean_speed"),
     }
@@ -73,7 +75,7 @@ def report(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
             table[agent][group] = tally([r for r in mine if group_of(r) == group])
     cols = ("episodes", "errors", "collisions", "at_fault", "from_behind", "offroad", "near_misses",
             "failsafe_episodes", "smpc_feasible_rate", "fmpc_feasible_rate", "uncertified_steps",
-            "violation_episodes", "mean_speed")  # fmt: skip
+            "certificate_lost_steps", "violation_episodes", "mean_speed")  # fmt: skip
     lines = ["| agent | part of the family | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
     for agent, groups in table.items():
         for group, t in groups.items():
@@ -83,8 +85,11 @@ def report(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
     legend = ("at_fault: collisions the EV is to blame for (nuPlan's rule, gridmpc_env.safety.contact); "
               "from_behind: a TV ran into the EV's rear. "
               f"Near miss: the bodies came closer than {NEAR_GAP} m or the TTC fell below {NEAR_TTC} s. Rates are "
-              "means over episodes of per-step fractions; uncertified_steps counts SMPC + FMPC steps before any "
-              "failsafe was certified; violation_episodes, episodes with a safety-monitor violation.")  # fmt: skip
+              "means over episodes of per-step fractions; uncertified_steps counts SMPC + FMPC steps with no "
+              "certified failsafe behind them (before the first, and emergencies), certificate_lost_steps those "
+              "after the first certified step, which recursive feasibility promises none of (a late-seen car or a "
+              "TV beyond its bounds can break it); violation_episodes, episodes with a safety-monitor "
+              "violation.")  # fmt: skip
     errored = campaign_report.errors(rows)
     listing = f"\n\nErrored episodes: {len(errored)}.\n" + "".join(f"- {line}\n" for line in errored)
     return legend + "\n\n" + "\n".join(lines) + "\n" + listing, table

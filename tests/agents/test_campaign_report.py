@@ -33,6 +33,9 @@ def test_the_tally_counts_fault_kinds_violations_and_errors() -> None:
     assert campaign_report.kinds_cell(t["at_fault_kinds"]) == "2 (1 rear-end, 1 side)"
     assert (t["violation_episodes"], t["violation_steps"], t["min_distance"], t["start_redraws"]) == (1, 5.0, 0.0, 3.0)
     assert campaign_report.errors(ROWS) == ["family:x / smpc seed 4: RuntimeError: boom"]
+    assert t["certificate_lost_episodes"] != t["certificate_lost_episodes"]  # NaN: no column (a run before it)
+    lost = [_row(seed="5", certificate_lost_steps="2.0"), _row(seed="6", certificate_lost_steps="0.0")]
+    assert campaign_report.tally(lost)["certificate_lost_episodes"] == 1
 
 
 def test_flagged_before_contact_and_the_causes() -> None:

@@ -40,7 +40,7 @@ def test_metrics_on_a_constructed_episode() -> None:
     assert m["rms_lateral_rate"] == pytest.approx(0.5)
     assert m["smpc_feasible_rate"] == 1.0 and m["fmpc_feasible_rate"] == pytest.approx(2 / 3)
     assert m["failsafe_rate"] == pytest.approx(1 / 3)
-    assert m["uncertified_steps"] == 1.0
+    assert m["uncertified_steps"] == m["certificate_lost_steps"] == 1.0  # the last: certified before
     assert (m["planner_ms_p50"], m["planner_ms_max"]) == (3.0, 4.0)
     assert (m["monitor_violations"], m["first_violation_time"]) == (1.0, 0.2)
     assert (
@@ -48,6 +48,23 @@ def test_metrics_on_a_constructed_episode() -> None:
         == "t=0.2s tv=0 front seen lane=same gap=14.0m v_tv=25.0m/s v_ev=30.0m/s hit_in=1.4s applied=failsafe"
     )
     assert m["collision"] == m["collision_at_fault"] == 0.0 and m["collision_kind"] == ""
+
+
+def test_a_lost_certificate_is_an_uncertified_step_after_a_certified_one() -> None:
+    """Recursive feasibility promises no uncertified step once a failsafe was certified; the
+    steps before the first are the start the planner was handed, counted apart."""
+    log = _log()
+    for step, certified in zip(log.steps, (False, True, False), strict=True):
+        step["invariant_holds"] = certified
+    m = episode_metrics(log)
+    assert (m["uncertified_steps"], m["certificate_lost_steps"]) == (2.0, 1.0)
+    for step in log.steps:
+        step["invariant_holds"] = False  # never certified: nothing lost
+    m = episode_metrics(log)
+    assert (m["uncertified_steps"], m["certificate_lost_steps"]) == (3.0, 0.0)
+    for step in log.steps:
+        step["invariant_holds"] = None  # no planner, no shield
+    assert np.isnan(episode_metrics(log)["certificate_lost_steps"])
 
 
 def test_metrics_of_a_real_episode() -> None:
