@@ -51,6 +51,12 @@ def number(row: dict[str, Any], key: str) -> float:
     return float(value) if value not in ("", None) else math.nan
 
 
+def finite(rows: Sequence[dict[str, Any]], key: str) -> list[float]:
+    """The rows' values of ``key`` that are numbers (a run before the column, or an agent
+    the metric does not apply to, gives none)."""
+    return [v for v in (number(r, key) for r in rows) if math.isfinite(v)]
+
+
 def ok_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in rows if r.get("status") == "ok"]
 
@@ -65,8 +71,7 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     monitored = [v for v in violations if math.isfinite(v)]
     distances = sorted(d for d in (number(r, "min_distance") for r in ok) if math.isfinite(d))
     speeds = [number(r, "mean_speed") for r in ok]
-    emergency = [e for e in (number(r, "emergency_steps") for r in ok) if math.isfinite(e)]
-    lost = [e for e in (number(r, "certificate_lost_steps") for r in ok) if math.isfinite(e)]
+    emergency, lost = finite(ok, "emergency_steps"), finite(ok, "certificate_lost_steps")
     return {
         "episodes": len(rows),
         "errors": len(rows) - len(ok),

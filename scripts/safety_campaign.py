@@ -44,9 +44,9 @@ def tally(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     t = campaign_report.tally(rows)
     ok = campaign_report.ok_rows(rows)
     mean = lambda key: sum(number(r, key) for r in ok) / len(ok) if ok else math.nan  # noqa: E731
-    fmpc = [number(r, "fmpc_feasible_rate") for r in ok if math.isfinite(number(r, "fmpc_feasible_rate"))]
-    uncertified = [number(r, "uncertified_steps") for r in ok if math.isfinite(number(r, "uncertified_steps"))]
-    lost = [number(r, "certificate_lost_steps") for r in ok if math.isfinite(number(r, "certificate_lost_steps"))]
+    fmpc = campaign_report.finite(ok, "fmpc_feasible_rate")
+    uncertified = campaign_report.finite(ok, "uncertified_steps")
+    lost = campaign_report.finite(ok, "certificate_lost_steps")
     return {
         "episodes": t["episodes"],
         "errors": t["errors"],
