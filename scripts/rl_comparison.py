@@ -12,8 +12,9 @@ stock=docs/results/runs/stock [--agents ppo,shield:ppo,...] --markdown FILE.md
 [--by-family FILE.md]``. A suite named twice pools the cells of both runs (agents run later
 on the same seeds); a cell in both is refused. ``--by-family`` writes a second table: per
 suite and agent, the at-fault and flagged episodes of each family (its TV behaviours and
-options pooled; a scenario that is not a family is its own column) and the emergency
-steps summed over the suite.
+options pooled; a scenario that is not a family is its own column) and, summed over the
+suite, the episodes off the road, the emergency steps and the steps that lost the
+certificate (``-``: a run from before the metric, or an agent without a planner).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from gridmpc_env.families import is_family, parse_family
 
 MEANS = ("mean_speed", "rms_jerk", "intervention_rate", "planner_ms_p50")
 COUNTS = ("collision", "collision_at_fault", "flagged")
+SUITE_COUNTS = ("offroad", "emergency_steps", "certificate_lost_steps")  # the by-family table's last columns
 
 
 def pooled(summary: dict[str, Any], agent: str) -> dict[str, Any] | None:
@@ -85,20 +87,24 @@ def family(scenario: str) -> str:
 
 
 def _total(cells: Sequence[dict[str, Any]], metric: str) -> int | None:
-    """A per-episode metric summed over the cells' episodes (None where no cell has it)."""
-    parts = [c[metric] for c in cells if c[metric]["n"]]
+    """A per-episode metric summed over the cells' episodes (None where no cell has it: a
+    run from before the metric, or an agent without a planner)."""
+    parts = [c[metric] for c in cells if metric in c and c[metric]["n"]]
     return round(sum(p["mean"] * p["n"] for p in parts)) if parts else None
 
 
 def family_table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
-    """Per suite and agent: at fault / flagged episodes of each family, emergency steps."""
+    """Per suite and agent: at fault / flagged episodes of each family; over the suite, the
+    episodes off the road, the emergency steps and the steps that lost the failsafe
+    certificate after the first (thesis 3.6 promises none)."""
     lines = []
     for suite, summary in runs.items():
         cells = [(family(scenario), agent, c) for scenario, agent, c in
                  ((*split_key(key, c), c) for key, c in summary.items())]  # fmt: skip
         families = list(dict.fromkeys(f for f, _, _ in cells))
-        lines += [f"| {suite}: agent | " + " | ".join(f"`{f}`" for f in families) + " | emergency steps |",
-                  "|---|" + "---|" * (len(families) + 1)]  # fmt: skip
+        columns = [f"`{f}`" for f in families] + ["off road", "emergency steps", "certificate lost [steps]"]
+        lines += [f"| {suite}: agent | " + " | ".join(columns) + " |",
+                  "|---|" + "---|" * len(columns)]  # fmt: skip
         for agent in agents:
             mine = [(f, c) for f, a, c in cells if a == agent]
             if not mine:
@@ -109,8 +115,8 @@ def family_table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
                 episodes = sum(c["episodes"] for c in part)
                 row.append(f"{_count_or_dash(_total(part, 'collision_at_fault'))} / "
                            f"{_count_or_dash(_total(part, 'flagged'))} of {episodes}")  # fmt: skip
-            emergency = _total([c for _, c in mine], "emergency_steps")
-            lines.append(f"| {agent} | " + " | ".join(row) + f" | {_count_or_dash(emergency)} |")
+            suite_wide = [_count_or_dash(_total([c for _, c in mine], metric)) for metric in SUITE_COUNTS]
+            lines.append(f"| {agent} | " + " | ".join(row + suite_wide) + " |")
         lines.append("")
     return "Per family: at-fault / flagged episodes of the family's episodes.\n\n" + "\n".join(lines)
 

@@ -514,23 +514,28 @@ def test_the_rl_comparison_pools_each_suite_from_its_summary(tmp_path: Path) -> 
 
 def test_the_rl_comparison_by_family_pools_a_familys_behaviours(tmp_path: Path) -> None:
     """--by-family: a family's TV behaviours are one column (counts summed over their
-    episodes), a plain scenario its own column, emergency steps summed over the suite and
-    '-' for an agent that has none (no planner)."""
+    episodes), a plain scenario its own column; off road, emergency and lost-certificate
+    steps summed over the suite, '-' for an agent that has none (no planner) or a run from
+    before the metric."""
     script = _script("rl_comparison")
 
-    def cell(scenario: str, agent: str, n: int, fault: int, flagged: int, emergency: float | None) -> dict:
+    def cell(
+        scenario: str, agent: str, n: int, fault: int, flagged: int, emergency: float | None, lost: float | None = None
+    ) -> dict:
         rate = lambda k: {"mean": k / n, "n": n}  # noqa: E731
+        per_step = lambda v: {"mean": v, "n": n} if v is not None else {"mean": 0.0, "n": 0}  # noqa: E731
+        with_lost = {"certificate_lost_steps": per_step(lost)} if lost is not None else {}  # absent: an old run
         return {"scenario": scenario, "agent": agent, "episodes": n, "errors": 0, "collision": rate(fault),
-                "collision_at_fault": rate(fault), "flagged": rate(flagged),
-                "emergency_steps": {"mean": emergency, "n": n} if emergency is not None else {"mean": 0.0, "n": 0},
+                "collision_at_fault": rate(fault), "flagged": rate(flagged), "offroad": rate(fault // 2),
+                "emergency_steps": per_step(emergency), **with_lost,
                 **{m: {"mean": 1.0, "n": n} for m in script.MEANS}}  # fmt: skip
 
     cells = [cell("family:cut_in:tv_behaviour=responsible", "ppo", 10, 2, 3, None),
              cell("family:cut_in:tv_behaviour=non_reactive", "ppo", 10, 1, 4, None),
              cell("random_two_lane", "ppo", 5, 0, 1, None),
-             cell("family:cut_in:tv_behaviour=responsible", "smpc_fmpc", 10, 0, 0, 0.5),
-             cell("family:cut_in:tv_behaviour=non_reactive", "smpc_fmpc", 10, 0, 0, 0.2),
-             cell("random_two_lane", "smpc_fmpc", 5, 0, 0, 0.0)]  # fmt: skip
+             cell("family:cut_in:tv_behaviour=responsible", "smpc_fmpc", 10, 0, 0, 0.5, 0.1),
+             cell("family:cut_in:tv_behaviour=non_reactive", "smpc_fmpc", 10, 0, 0, 0.2, 0.0),
+             cell("random_two_lane", "smpc_fmpc", 5, 0, 0, 0.0, 0.0)]  # fmt: skip
     run = tmp_path / "run"
     run.mkdir()
     (run / "summary.json").write_text(json.dumps({f"{c['scenario']}/{c['agent']}": c for c in cells}))
@@ -538,9 +543,10 @@ def test_the_rl_comparison_by_family_pools_a_familys_behaviours(tmp_path: Path) 
     argv = [f"hard={run}", "--agents", "ppo,smpc_fmpc", "--markdown", str(tmp_path / "c.md"), "--by-family", str(out)]
     assert script.main(argv) == 0
     text = out.read_text()
-    assert "| hard: agent | `cut_in` | `random_two_lane` | emergency steps |" in text
-    assert "| ppo | 3 / 7 of 20 | 0 / 1 of 5 | - |" in text
-    assert "| smpc_fmpc | 0 / 0 of 20 | 0 / 0 of 5 | 7 |" in text
+    header = "| hard: agent | `cut_in` | `random_two_lane` | off road | emergency steps | certificate lost [steps] |"
+    assert header in text
+    assert "| ppo | 3 / 7 of 20 | 0 / 1 of 5 | 1 | - | - |" in text  # off road: 1 of the first cell's 10
+    assert "| smpc_fmpc | 0 / 0 of 20 | 0 / 0 of 5 | 0 | 7 | 1 |" in text
 
 
 def test_shield_ab_drives_the_same_episodes_under_each_setting(tmp_path: Path) -> None:
