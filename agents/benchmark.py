@@ -313,6 +313,7 @@ def run(
     if resume:
         known = {(r["scenario"], r["agent"], int(r["episode"])) for r in rows}
         rows += [r for r in read_journal(journal) if (r["scenario"], r["agent"], int(r["episode"])) not in known]
+        _refuse_older_rows(rows, out)
     elif journal.exists():
         journal.unlink()
     folder = str((out / replay.REPLAYS).resolve()) if record == "failures" else ""
@@ -349,6 +350,17 @@ def run(
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True))
     write_report(out, agents, plots=plots)
     return rows
+
+
+def _refuse_older_rows(rows: Sequence[dict[str, Any]], out: Path) -> None:
+    """A resumed run must not mix rows with and without a metric: episodes an older code
+    wrote lack the metrics added since (they would read as NaN beside measured values)."""
+    missing = [m for m in METRICS if any(m not in row for row in rows)]
+    if missing:
+        raise UserError(
+            f"--resume: the episodes in {out} were written without {', '.join(missing)}, which this code "
+            "measures (a run by older code); finish it with that code, or run the rest into another --out"
+        )
 
 
 def _execute(jobs: Sequence[Job], workers: int, executor: str = "local", ray_address: str | None = None,

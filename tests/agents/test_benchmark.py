@@ -69,6 +69,25 @@ def test_resume_with_another_seed_is_refused(tmp_path: Path, capsys) -> None:
     assert (tmp_path / "run.json").read_text() == record  # the refused invocation is not recorded
 
 
+def test_resume_of_a_run_by_older_code_is_refused(tmp_path: Path, capsys) -> None:
+    """Episodes written before a metric existed lack its column: resuming would mix rows with
+    and without it, so it is refused by the metric's name and nothing in the folder changes."""
+    argv = ["--scenarios", "thesis_linear_lk", "--agents", "idm", "--episodes", "1", "--out", str(tmp_path)]
+    assert benchmark.main(argv) == 0
+    rows = _rows(tmp_path)
+    older = [c for c in rows[0] if c != "certificate_lost_steps"]  # as the code before that metric wrote it
+    with (tmp_path / "episodes.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=older, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    before = (tmp_path / "episodes.csv").read_text()
+    record = (tmp_path / "run.json").read_text()
+    capsys.readouterr()
+    assert benchmark.main([*argv[:5], "2", *argv[6:], "--resume"]) == 2
+    assert "were written without certificate_lost_steps, which this code measures" in capsys.readouterr().err
+    assert (tmp_path / "episodes.csv").read_text() == before and (tmp_path / "run.json").read_text() == record
+
+
 def test_run_json_names_the_code_and_the_model_files_that_ran(tmp_path: Path) -> None:
     """Each invocation is recorded, a resume after the first; a learned agent's model files
     with their SHA-256, which agree with the ONNX hash its manifest recorded at export."""
