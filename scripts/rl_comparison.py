@@ -115,7 +115,8 @@ def family_table(runs: dict[str, dict[str, Any]], agents: Sequence[str]) -> str:
                 episodes = sum(c["episodes"] for c in part)
                 row.append(f"{_count_or_dash(_total(part, 'collision_at_fault'))} / "
                            f"{_count_or_dash(_total(part, 'flagged'))} of {episodes}")  # fmt: skip
-            suite_wide = [_count_or_dash(_total([c for _, c in mine], metric)) for metric in SUITE_COUNTS]
+            everywhere = [c for _, c in mine]
+            suite_wide = [_count_or_dash(_total(everywhere, metric)) for metric in SUITE_COUNTS]
             lines.append(f"| {agent} | " + " | ".join(row + suite_wide) + " |")
         lines.append("")
     return "Per family: at-fault / flagged episodes of the family's episodes.\n\n" + "\n".join(lines)
