@@ -45,6 +45,7 @@ nav:
       - Development screen: results/dev_screen_911000.md
       - Hit from behind, development seeds: results/dev_rear_900200.md
       - Hit from behind, causes: results/rear_end_causes_900200.md
+      - Certificate lost, causes (rl_hard seeds 11000-11099): results/certificate_lost_causes_11000.md
       - Development screen, earlier: results/dev_screen_901000.md
       - Price of the last failsafe additions: results/rear_phantoms_thesis.md
       - Price, realistic bounds: results/rear_phantoms_realistic.md

@@ -96,6 +96,9 @@ class Failsafe:
     def reset(self) -> None:
         self.inputs: np.ndarray | None = None
         """Inputs still to apply if the SMPC cannot be certified, (k, 2)."""
+        self.refusal = ""
+        """Why the last fallback found no failsafe ('' if it found one): the stored sequence's
+        re-check, as :meth:`refusal_of_stored` gives it. Diagnostics only."""
 
     # --- the store ---------------------------------------------------------------------------
     def store(self, inputs: np.ndarray) -> None:
@@ -116,6 +119,7 @@ class Failsafe:
     # --- the fallback ------------------------------------------------------------------------
     def fallback(self, x0, scene: Scene) -> tuple[str, np.ndarray, bool]:
         """(applied, input, certified) when the SMPC's input has no failsafe behind it."""
+        self.refusal = ""
         if self.settings.replan_failsafe:
             replan = self.replan(x0, scene)
             if replan is not None:
@@ -124,8 +128,9 @@ class Failsafe:
         if float(self.model.speed(x0)) <= STANDSTILL:
             self.inputs = None
             return "terminal_law", self.terminal_law(x0), True
-        if not self.recheck(x0, scene):
-            self.inputs = None
+        refusal = self.refusal_of_stored(x0, scene)
+        if refusal:
+            self.inputs, self.refusal = None, refusal
             return "emergency", self.emergency_law(x0), False
         applied, u = self.pop(x0)
         return applied, u, True
@@ -222,40 +227,56 @@ class Failsafe:
         regions around the sequence: a failsafe that bends back across a lane line (a lane
         change undone) may leave the convex region of a step that its path keeps clear of
         every occupied cell, and refusing it then leaves nothing but braking in mid-change."""
+        return self.refusal_of_stored(x0, scene) == ""
+
+    def refusal_of_stored(self, x0, scene: Scene) -> str:
+        """Why :meth:`recheck` refuses the stored failsafe ('' if it holds): what the sequence
+        violates against every TV's worst case, then (``responsible_followers``) in its lane."""
         states, inputs = self.rollout(x0, 0)
         grids = scene.grids((states, inputs), 0)
         obstacles = scene.obstacles(grids, 0, self.stops_within(states, 0))
         terminal = self.sets.terminal(x0, states[-1], obstacles, exact=True)
-        if self.holds_unsolved(x0, (states, inputs), terminal, grids):
-            return True
-        return self.settings.responsible_followers and self.holds_in_lane(x0, (states, inputs), scene, 0)
+        every = self.refusal_unsolved(x0, (states, inputs), terminal, grids)
+        if not every or not self.settings.responsible_followers:
+            return every
+        in_lane = self.refusal_in_lane(x0, (states, inputs), scene, 0)
+        return f"every TV: {every}; in lane: {in_lane}" if in_lane else ""
 
     def holds_in_lane(self, x_start, trajectory: Trajectory, scene: Scene, offset: int, s_now=None, margin=0.0) -> bool:
         """Whether ``trajectory`` from x_start (``offset`` steps from now) brings the EV's body
         into one lane (:meth:`lane_entry`) and avoids the worst-case occupancy of every TV
         but those beside and behind it once it is inside, ending ``margin`` inside today's
         terminal set: a stored failsafe the responsible-followers rule accepts."""
+        return self.refusal_in_lane(x_start, trajectory, scene, offset, s_now, margin) == ""
+
+    def refusal_in_lane(
+        self, x_start, trajectory: Trajectory, scene: Scene, offset: int, s_now=None, margin=0.0
+    ) -> str:
+        """Why :meth:`holds_in_lane` refuses ``trajectory`` ('' if it holds)."""
         states = trajectory[0]
         entry = self.lane_entry(states)
         if entry is None:
-            return False
+            return "the body does not end inside one lane"
         grids = scene.grids(trajectory, offset, self.behind(scene, entry[0]))
         obstacles = scene.obstacles(grids, offset, self.stops_within(states, offset))
         terminal = self.sets.terminal(x_start, states[-1], obstacles, s_now, margin, exact=True)
-        return self.holds_unsolved(x_start, trajectory, terminal, grids)
+        return self.refusal_unsolved(x_start, trajectory, terminal, grids)
 
     def stops_within(self, states: np.ndarray, offset: int) -> float:
         """Seconds from now until a plan of ``states`` (from ``offset`` steps from now) stands
         still: its steps, then the terminal law's braking from its last speed."""
         return (offset + len(states) - 1) * self.dt + float(self.model.speed(states[-1])) / self.sets.terminal_brake
 
-    def holds_unsolved(self, x_start, trajectory: Trajectory, terminal: Terminal, grids: PlannerGrids) -> bool:
-        """Whether a sequence not solved on this observation (stored, or reused) is a failsafe
-        here: the exact model's path avoids the worst-case occupied cells of ``grids`` and
-        ends in ``terminal`` (:meth:`GridMPC.verify`), and it settles there (:meth:`settles`)."""
+    def refusal_unsolved(self, x_start, trajectory: Trajectory, terminal: Terminal, grids: PlannerGrids) -> str:
+        """Why a sequence not solved on this observation (stored, or reused) is not a failsafe
+        here ('' if it is): the exact model's path must avoid the worst-case occupied cells of
+        ``grids`` and end in ``terminal`` (:meth:`GridMPC.verify`), and settle there
+        (:meth:`settles`)."""
         states, inputs = trajectory
-        occupied = (grids.worst, grids.fmpc_strips)
-        return self.fmpc.verify(x_start, inputs, None, terminal, occupied) == "" and self.settles(states[-1], terminal)
+        violation = self.fmpc.verify(x_start, inputs, None, terminal, (grids.worst, grids.fmpc_strips))
+        if violation:
+            return violation
+        return "" if self.settles(states[-1], terminal) else "the terminal law drifts out of the set's band"
 
     def settles(self, end, terminal: Terminal) -> bool:
         """Whether the terminal law, braking from a failsafe's last state to a standstill,

@@ -241,6 +241,7 @@ class GridMPCAgent:
         u = np.clip(u, self.model.u_min, self.model.u_max)
         # fmpc_feasible / fmpc_reason: the proposal's own certificate (why it was refused)
         info.update(applied=applied, intervened=applied != "agent", invariant_holds=certified,
+                    failsafe_refusal="" if certified else self.failsafe.refusal,
                     fmpc_feasible=verdict.feasible, fmpc_reason=verdict.reason, fmpc_trajectory=fmpc.x,
                     failsafe_available=len(self.failsafe.remaining()) > 0,
                     fmpc_regions=_regions_info(grids.fmpc_regions), fallback=self._committed(u),
@@ -393,6 +394,7 @@ class GridMPCAgent:
             # verified plan (the SMPC with a fresh failsafe, a re-planned one, or a stored one
             # re-checked on this observation); an emergency step has none. SMPC alone: None.
             "invariant_holds": None if self.mode != "smpc_fmpc" else self.certified,
+            "failsafe_refusal": "" if self.certified else self.failsafe.refusal,  # why none held
             "smpc_trajectory": smpc.x,
             "fmpc_trajectory": None if fmpc is None else fmpc.x,
             "smpc_regions": _regions_info(grids.smpc_regions),

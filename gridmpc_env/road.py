@@ -19,6 +19,13 @@ from highway_env.road.road import RoadNetwork
 from gridmpc_env.config import RoadConfig
 
 
+def lane_indices(d: float | np.ndarray, lanes: int, lane_width: float) -> np.ndarray:
+    """Index of the lane containing each lateral position ``d``, clipped to a road of
+    ``lanes`` lanes of ``lane_width``: :meth:`RoadGeometry.lane_index`'s rule, elementwise, for
+    readers of logs that hold the road as (lanes, lane width)."""
+    return np.clip(np.floor(np.asarray(d, dtype=float) / lane_width), 0, lanes - 1).astype(int)
+
+
 class RoadGeometry:
     """Frame conversions and lane bookkeeping of one road."""
 
@@ -38,7 +45,7 @@ class RoadGeometry:
 
     def lane_index(self, d: float) -> int:
         """Index of the lane containing lateral position ``d``, clipped to the road."""
-        return int(min(max(np.floor(d / self.lane_width), 0), self.lanes - 1))
+        return int(min(max(np.floor(d / self.lane_width), 0), self.lanes - 1))  # scalar: the planner's hot path
 
     # --- curvature and heading ---------------------------------------------------
     def curvature(self, s: float | np.ndarray) -> float | np.ndarray:

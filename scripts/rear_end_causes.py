@@ -33,6 +33,7 @@ import numpy as np
 from agents import benchmark
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
+from gridmpc_env.road import lane_indices
 
 WINDOW = 15.0
 """How far before the contact the EV's last slow-down is looked for [s]."""
@@ -50,13 +51,6 @@ CAUSES = ("slow car ahead", "stopped car beside", "other")
 S, V_S, D = 0, 1, 2
 
 
-def lanes_of(d: np.ndarray, road: tuple[int, float]) -> np.ndarray:
-    """Lane indices of lateral positions d on a road of (lanes, lane width), clipped to it
-    (``RoadGeometry.lane_index``, elementwise)."""
-    lanes, width = road
-    return np.clip(np.floor(np.asarray(d, dtype=float) / width), 0, lanes - 1).astype(int)
-
-
 def analyse(log: Any) -> dict[str, Any]:
     """What the EV did before its contact in ``log`` and what, at the contact, it may have
     stopped for."""
@@ -69,9 +63,9 @@ def analyse(log: Any) -> dict[str, Any]:
     while start < n - 1 and ego[start + 1, 4] >= ego[start, 4]:
         start += 1  # from the last step before the speed fell
     s, d, speed = float(ego[-1, 0]), float(ego[-1, 1]), float(ego[-1, 4])
-    lane = int(lanes_of(d, log.road))
+    lane = int(lane_indices(d, *log.road))
     tvs = np.asarray(log.tvs[-1])
-    tv_lanes = lanes_of(tvs[:, D], log.road)
+    tv_lanes = lane_indices(tvs[:, D], *log.road)
     gaps = tvs[:, S] - s
     ahead = (tv_lanes == lane) & (gaps > 0) & (gaps < AHEAD)
     beside = (np.abs(tv_lanes - lane) == 1) & (gaps > -10.0) & (gaps < AHEAD) & (tvs[:, V_S] < SLOW)

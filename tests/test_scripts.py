@@ -434,6 +434,57 @@ def test_rear_end_causes_name_what_the_ev_stopped_for() -> None:
     assert "| slow car ahead | 0 |" in text and "7 m, 0 (lane 2)" in text
 
 
+def _lost_log(tv_speed: float, ev_speed: float, refusal: str):
+    """An EV in lane 1 of 3 at ``ev_speed`` with a TV in lane 0 beside it (centre 3.8 m ahead:
+    its rear 1.2 m behind the EV's front) at ``tv_speed``; certified at steps 1-3, not at step 4
+    (``refusal``), again at step 5. Step 0 precedes the first certificate."""
+    import numpy as np
+
+    from agents.episode import EpisodeLog
+
+    log = EpisodeLog("family:mixed", "shield:ppo", 1, road=(3, 3.5), dt=0.2, tv_sizes=np.array([[5.0, 2.0]]))
+    s_ev, s_tv = 100.0, 103.8
+    for holds in [False, True, True, True, False, True]:
+        log.ego.append(np.array([s_ev, 5.25, ev_speed, 0.0, ev_speed, 0.0]))
+        log.tvs.append(np.array([[s_tv, tv_speed, 1.75, 0.0]]))
+        log.steps.append({"invariant_holds": holds, "failsafe_refusal": "" if holds else refusal,
+                          "applied": "agent" if holds else "emergency"})  # fmt: skip
+        s_ev, s_tv = s_ev + ev_speed * 0.2, s_tv + tv_speed * 0.2
+    return log
+
+
+def test_certificate_lost_causes_name_why_the_stored_failsafe_failed(tmp_path: Path) -> None:
+    script = _script("certificate_lost_causes")
+    footprint = "every TV: footprint meets the worst-case occupancy at step 11; in lane: footprint meets it too"
+    # the TV 1 m/s faster: its rear 0.6 m behind the EV's front at step 3 (beside), 0.4 m at
+    # step 4 (within the 0.5 m margin: ahead)
+    log = _lost_log(21.0, 20.0, footprint)
+    assert script.lost_steps(log) == [(4, 3)]  # step 0 is before the first certificate
+    passed = script.analyse(log, 4, 3)
+    assert passed["cause"] == "a TV beside pulled ahead" and passed["pulled_ahead"] == [[4.6, 21.0]]
+    assert passed["speed"] == 20.0 and passed["refusal"] == footprint and passed["applied"] == "emergency"
+    # the same speed: the TV stays beside, nothing explains the refusal
+    assert script.analyse(_lost_log(20.0, 20.0, footprint), 4, 3)["cause"] == "other"
+    # crawling, the stored stop past the terminal set's row
+    stop = "every TV: terminal set: too close behind a TV or phantom to stop; in lane: the same"
+    crawl = script.analyse(_lost_log(0.0, 0.5, stop), 4, 3)
+    assert crawl["cause"] == "stopping inside the terminal gap" and crawl["pulled_ahead"] == []
+    # at speed the terminal-set reason alone is not that class
+    assert script.analyse(_lost_log(20.0, 20.0, stop), 4, 3)["cause"] == "other"
+    found = [{"scenario": "mixed", "agent": "shield:ppo", "seed": 1, **passed}]
+    text = script.markdown(found, tmp_path / "rl_hard", 1)
+    assert "1 steps in 1 episodes" in text and "| a TV beside pulled ahead | 1 | 1 | 20.00-20.00 |" in text
+    assert "| stopping inside the terminal gap | 0 | 0 | - |" in text and "| 4 | 1 | 20.00 |" in text
+    assert "| 4.6 m, 21 |" in text
+    # a run from before the metric is refused by name
+    run = tmp_path / "old"
+    run.mkdir()
+    (run / "episodes.csv").write_text("scenario,agent,episode,seed,status\nmixed,idm,0,1,ok\n")
+    with pytest.raises(SystemExit):
+        script.main([str(run), "--markdown", str(tmp_path / "out.md")])
+    assert not (tmp_path / "out.md").exists()
+
+
 def test_a_model_retrained_from_its_manifest_repeats_its_validation_history(tmp_path: Path) -> None:
     pytest.importorskip("stable_baselines3", reason="the 'rl' extra is not installed")
     from agents import train

@@ -185,7 +185,7 @@ def test_a_stale_failsafe_is_refused_and_the_ev_brakes_in_an_emergency(monkeypat
     """The stored failsafe was certified on the last observation and passes its re-check on
     an unchanged one. A stopped car now stands in the EV's lane just ahead: the re-check
     refuses the stored sequence, no FMPC is found (forced here), so the EV brakes in its
-    lane at once, uncertified and counted."""
+    lane at once, uncertified and counted, and the step says why the stored one failed."""
     env, agent, obs = planner_under_way
     assert len(agent.failsafe.remaining()) > 0
     blocked = {k: v.copy() for k, v in obs.items()}
@@ -194,12 +194,16 @@ def test_a_stale_failsafe_is_refused_and_the_ev_brakes_in_an_emergency(monkeypat
     x0 = agent.model.state_from_obs(obs["ego"])
     guess = agent._guess(agent.previous_smpc, x0, agent.settings.horizon_smpc, 1.75, 30.0)
     assert agent.failsafe.recheck(x0, agent._scene(x0, obs["tvs"], guess))
+    assert agent.failsafe.refusal_of_stored(x0, agent._scene(x0, obs["tvs"], guess)) == ""
     assert not agent.failsafe.recheck(x0, agent._scene(x0, blocked["tvs"], guess))
+    refusal = agent.failsafe.refusal_of_stored(x0, agent._scene(x0, blocked["tvs"], guess))
+    assert refusal.startswith("every TV: ") and "; in lane: " in refusal  # both checks, each with its reason
     real_solve = agent.fmpc.solve
     monkeypatch.setattr(agent.fmpc, "solve", lambda *a, **k: real_solve(*a, **k)._replace(feasible=False))
     action, _ = agent.predict(blocked)
     info = agent.last_step_info
     assert info["applied"] == "emergency" and info["invariant_holds"] is False
+    assert info["failsafe_refusal"] == refusal
     u = env.unwrapped.actions.to_physical(action)
     assert u[0] == pytest.approx(-agent.terminal_brake, abs=1e-6)  # brakes at once, at the terminal law's bound
     assert len(agent.failsafe.remaining()) == 0 and len(info["fallback"]["inputs"]) == 1
