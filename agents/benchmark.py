@@ -234,6 +234,20 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
         return [dict(row) for row in csv.DictReader(f)]
 
 
+def read_run(folder: Path) -> list[dict[str, Any]]:
+    """The episode rows of a run folder: its ``episodes.csv``, else its ``episodes.csv.gz``
+    (a run committed to docs/results/runs); [] if it has neither."""
+    if (folder / "episodes.csv").is_file():
+        return read_rows(folder / "episodes.csv")
+    packed = folder / "episodes.csv.gz"
+    if not packed.is_file():
+        return []
+    import gzip
+
+    with gzip.open(packed, "rt", newline="") as f:
+        return [dict(row) for row in csv.DictReader(f)]
+
+
 def wilson_interval(rate: float, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95 % Wilson score interval of a rate seen in n trials (sensible at 0 / n, unlike the t interval)."""
     centre = (rate + z * z / (2 * n)) / (1 + z * z / n)

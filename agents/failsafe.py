@@ -10,7 +10,8 @@ it (Fig. 3.16); when it has none, :meth:`Failsafe.fallback` tries, in this order
 2. ``failsafe`` / ``terminal_law``: the stored sequence, once it is re-checked against the
    new observation (a sequence certified on an older one may no longer be safe: a car
    came into view, a TV moved) and found to settle in its lane under the terminal law
-   (:meth:`Failsafe.settles`). Past its end: the terminal law.
+   (:meth:`Failsafe.settles`). Past its end: the terminal law. Where the re-check refuses
+   it: the terminal law from now, if the same re-check certifies it.
 3. ``emergency``: the terminal law now, braking in the lane at ``terminal_brake``; nothing
    is certified on this step, and it is recorded as such (unless the EV already stands:
    standing still is the safe state, :data:`STANDSTILL`).
@@ -129,6 +130,19 @@ class Failsafe:
             self.inputs = None
             return "terminal_law", self.terminal_law(x0), True
         refusal = self.refusal_of_stored(x0, scene)
+        if refusal and self.inputs is not None:
+            # Braking in the lane from here is a sequence too: with the store empty, the re-check
+            # checks the terminal law from x_0, exactly as it checks a stored one. An EV that crept
+            # up to a stopped car on a plan ending on the terminal set's row may find that plan a
+            # centimetre past the row a step later, and braking at once stops it short of it
+            # (rl_hard seed 11053; 59 of the 74 steps that lost the certificate on 11000-11099,
+            # 58 such creeps, are certified so, with the same inputs: the terminal law, which
+            # the emergency law is wherever the terminal law keeps the body on the road).
+            self.inputs = None
+            braking = self.refusal_of_stored(x0, scene)
+            if not braking:
+                return "terminal_law", self.terminal_law(x0), True
+            refusal = f"{refusal}; braking now: {braking}"
         if refusal:
             self.inputs, self.refusal = None, refusal
             return "emergency", self.emergency_law(x0), False

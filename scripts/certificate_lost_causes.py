@@ -26,9 +26,6 @@ Usage: ``python scripts/certificate_lost_causes.py RUN_DIR [--agent NAME ...]
 from __future__ import annotations
 
 import argparse
-import csv
-import gzip
-import io
 import json
 from collections import Counter
 from collections.abc import Sequence
@@ -54,15 +51,14 @@ CAUSES = ("stopping inside the terminal gap", "a TV beside pulled ahead", "other
 S, V_S, D = 0, 1, 2
 
 
-def read_episodes(run: Path) -> list[dict[str, Any]]:
-    """The rows of RUN_DIR's ``episodes.csv``, else of its ``episodes.csv.gz`` (a committed run)."""
-    if (run / "episodes.csv").is_file():
-        return benchmark.read_rows(run / "episodes.csv")
-    packed = run / "episodes.csv.gz"
-    if not packed.is_file():
-        return []
-    with gzip.open(packed, "rt", newline="") as f:
-        return [dict(row) for row in csv.DictReader(io.StringIO(f.read()))]
+def recorded_at(run: Path) -> str:
+    """' at <commit> (re-drive at that commit ...)' from RUN_DIR's run.json, where it names
+    one: a replay that differs comes from code that decides differently."""
+    try:
+        git = json.loads((run / "run.json").read_text())["invocations"][-1]["git"]
+        return f" at {git['commit'][:7]} (re-drive at that commit: this checkout decides differently)"
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
+        return ""
 
 
 def lost_steps(log: Any) -> list[tuple[int, int]]:
@@ -154,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--markdown", type=Path, required=True)
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
-    rows = read_episodes(args.run)
+    rows = benchmark.read_run(args.run)
     if not rows:
         parser.error(f"{args.run} holds no episodes.csv or episodes.csv.gz with episodes")
     if rows and "certificate_lost_steps" not in rows[0]:
@@ -169,8 +165,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         steps = lost_steps(log)
         expected = int(number(row, "certificate_lost_steps"))
         if len(steps) != expected or episode_metrics(log)["certificate_lost_steps"] != expected:
+            where = recorded_at(args.run)
             raise SystemExit(f"error: {row['scenario']} {row['agent']} seed {row['seed']} replayed "
-                             f"{len(steps)} lost steps, the run recorded {expected}")  # fmt: skip
+                             f"{len(steps)} lost steps, the run recorded {expected}{where}")  # fmt: skip
         for k, j in steps:
             found.append({"scenario": row["scenario"].removeprefix("family:"), "agent": row["agent"],
                           "seed": int(row["seed"]), **analyse(log, k, j)})  # fmt: skip

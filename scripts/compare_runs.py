@@ -3,10 +3,12 @@
 Pairs the episodes of two benchmark runs by (scenario, agent, seed) and writes, per
 scenario and agent, the counts of both (monitor violations, at-fault and other
 collisions, emergency steps) and the paired differences of mean speed and failsafe rate
-with their 95 % intervals (t over the paired episodes), and the median planner time.
+with their 95 % intervals (t over the paired episodes), the median planner time, and the
+steps that lost the certificate after it was held (``-`` for a run from before the metric).
 
 Usage: ``python scripts/compare_runs.py BEFORE_DIR AFTER_DIR --out FILE.md
-[--labels old,new]``: BEFORE_DIR and AFTER_DIR hold an ``episodes.csv`` each.
+[--labels old,new]``: BEFORE_DIR and AFTER_DIR hold an ``episodes.csv`` (or
+``episodes.csv.gz``) each.
 """
 
 from __future__ import annotations
@@ -55,17 +57,25 @@ def count(rows: list[dict[str, Any]], metric: str) -> int:
     return sum(number(r, metric) > 0 for r in rows)
 
 
+def _total(rows: list[dict[str, Any]], metric: str) -> str:
+    """The metric summed over the rows that have it, '-' where none does."""
+    values = [number(r, metric) for r in rows]
+    finite = [v for v in values if math.isfinite(v)]
+    return f"{sum(finite):.0f}" if finite else "-"
+
+
 def markdown(pairs: dict[tuple[str, str], list[tuple]], labels: tuple[str, str]) -> str:
     old, new = labels
     lines = [f"| scenario | agent | episodes | flagged {old} / {new} | at fault {old} / {new} | "
              f"collisions {old} / {new} | emergency steps {old} / {new} | mean speed [m/s] {old} / {new} | "
-             f"change [m/s] | failsafe steps [%] {old} / {new} | change [points] | planner p50 [ms] {old} / {new} |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             f"change [m/s] | failsafe steps [%] {old} / {new} | change [points] | planner p50 [ms] {old} / {new} | "
+             f"certificate lost [steps] {old} / {new} |", "|---" * 13 + "|"]  # fmt: skip
     for (scenario, agent), both in pairs.items():
         a, b = [p[0] for p in both], [p[1] for p in both]
         counts = [f"{count(a, m)} / {count(b, m)}" for m in ("monitor_violations", "collision_at_fault", "collision")]
         steps = [sum(number(r, "emergency_steps") for r in rows) for rows in (a, b)]
         emergency = f"{steps[0]:.0f} / {steps[1]:.0f}"
+        lost = " / ".join(_total(rows, "certificate_lost_steps") for rows in (a, b))
         s0, s1, ds, hs = mean_change(both, "mean_speed")
         f0, f1, df, hf = mean_change(both, "failsafe_rate")
         p0 = np.nanmedian([number(r, "planner_ms_p50") for r in a])
@@ -73,7 +83,7 @@ def markdown(pairs: dict[tuple[str, str], list[tuple]], labels: tuple[str, str])
         name = scenario.replace("family:", "")
         lines.append(f"| {name} | {agent} | {len(both)} | {' | '.join(counts)} | {emergency} | "
                      f"{s0:.2f} / {s1:.2f} | {ds:+.2f} ± {hs:.2f} | {100 * f0:.1f} / {100 * f1:.1f} | "
-                     f"{100 * df:+.1f} ± {100 * hf:.1f} | {p0:.2f} / {p1:.2f} |")  # fmt: skip
+                     f"{100 * df:+.1f} ± {100 * hf:.1f} | {p0:.2f} / {p1:.2f} | {lost} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -87,10 +97,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     labels = tuple(args.labels.split(","))
     if len(labels) != 2:
         parser.error(f"--labels: give two comma-separated labels, got {args.labels!r}")
-    for folder in (args.before, args.after):
-        if not (folder / "episodes.csv").is_file():
-            parser.error(f"{folder}: no episodes.csv")
-    pairs = paired(benchmark.read_rows(args.before / "episodes.csv"), benchmark.read_rows(args.after / "episodes.csv"))
+    runs = [benchmark.read_run(folder) for folder in (args.before, args.after)]
+    for folder, rows in zip((args.before, args.after), runs, strict=True):
+        if not rows:
+            parser.error(f"{folder}: no episodes.csv or episodes.csv.gz with episodes")
+    pairs = paired(*runs)
     if not pairs:
         parser.error("the runs share no episode (scenario, agent, seed)")
     text = markdown(pairs, (labels[0], labels[1]))

@@ -128,11 +128,12 @@ def test_compare_runs_pairs_episodes_and_gives_the_paired_change(tmp_path: Path,
 
     compare = _script("compare_runs")
     fields = ["scenario", "agent", "seed", "status", "mean_speed", "failsafe_rate", "monitor_violations",
-              "collision_at_fault", "collision", "emergency_steps", "planner_ms_p50"]  # fmt: skip
-    before = [[20.0, 0.1, 0, 0, 0, 0, 2.0], [22.0, 0.0, 1, 0, 1, 2, 3.0], [21.0, 0.2, 0, 0, 0, 0, 4.0]]
-    after = [[19.0, 0.2, 0, 0, 0, 1, 2.5], [21.5, 0.1, 0, 0, 0, 0, 3.5], [20.0, 0.2, 0, 0, 0, 0, 4.5]]
-    for name, values, extra in (("a", before, ["x", "smpc_fmpc", "9", "ok", 30, 0, 0, 0, 0, 0, 1]),
-                                ("b", after, ["x", "smpc_fmpc", "3", "error", 0, 0, 0, 0, 0, 0, 1])):  # fmt: skip
+              "collision_at_fault", "collision", "emergency_steps", "planner_ms_p50",
+              "certificate_lost_steps"]  # fmt: skip
+    before = [[20.0, 0.1, 0, 0, 0, 0, 2.0, 0], [22.0, 0.0, 1, 0, 1, 2, 3.0, 2], [21.0, 0.2, 0, 0, 0, 0, 4.0, 0]]
+    after = [[19.0, 0.2, 0, 0, 0, 1, 2.5, 0], [21.5, 0.1, 0, 0, 0, 0, 3.5, 0], [20.0, 0.2, 0, 0, 0, 0, 4.5, 1]]
+    for name, values, extra in (("a", before, ["x", "smpc_fmpc", "9", "ok", 30, 0, 0, 0, 0, 0, 1, 5]),
+                                ("b", after, ["x", "smpc_fmpc", "3", "error", 0, 0, 0, 0, 0, 0, 1, 5])):  # fmt: skip
         (tmp_path / name).mkdir()
         with (tmp_path / name / "episodes.csv").open("w", newline="") as f:
             writer = csv.writer(f)
@@ -146,10 +147,48 @@ def test_compare_runs_pairs_episodes_and_gives_the_paired_change(tmp_path: Path,
     half = stats.t.ppf(0.975, 2) * diff.std(ddof=1) / np.sqrt(3)
     assert row[2] == "3" and row[3] == "1 / 0" and row[5] == "1 / 0" and row[6] == "2 / 1"
     assert row[7] == "21.00 / 20.17" and row[8] == f"{diff.mean():+.2f} ± {half:.2f}"
-    assert row[11].startswith("3.00 / 3.50")
-    with pytest.raises(SystemExit) as stop:  # a folder without episodes.csv: named, exit 2
+    assert row[11] == "3.00 / 3.50" and row[12] == "2 / 1 |"
+    # a committed run (episodes.csv.gz) reads the same
+    import gzip
+
+    (tmp_path / "a_packed").mkdir()
+    with gzip.open(tmp_path / "a_packed" / "episodes.csv.gz", "wt") as f:
+        f.write((tmp_path / "a" / "episodes.csv").read_text())
+    packed = tmp_path / "packed.md"
+    assert (
+        compare.main([str(tmp_path / "a_packed"), str(tmp_path / "b"), "--out", str(packed), "--labels", "old,new"])
+        == 0
+    )
+    assert packed.read_text() == out.read_text()
+    with pytest.raises(SystemExit) as stop:  # a folder without episodes: named, exit 2
         compare.main([str(tmp_path / "a"), str(tmp_path / "missing"), "--out", str(out)])
-    assert stop.value.code == 2 and "missing: no episodes.csv" in capsys.readouterr().err
+    assert stop.value.code == 2 and "missing: no episodes.csv or episodes.csv.gz" in capsys.readouterr().err
+
+
+def test_redrive_runs_again_the_episodes_a_metric_picks(tmp_path: Path, capsys) -> None:
+    """Of two episodes only the one whose metric is above 0 runs again, from its seed, into a
+    new folder that names where it came from; bad arguments are refused by name."""
+    from agents import benchmark
+
+    script = _script("redrive")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "episodes.csv").write_text("scenario,agent,episode,seed,status,emergency_steps\n"
+                                      "thesis_linear_lk,idm,0,3,ok,2\nthesis_linear_lk,idm,1,4,ok,0\n")  # fmt: skip
+    out = tmp_path / "again"
+    assert script.main([str(run), "--where", "emergency_steps", "--out", str(out), "--workers", "1"]) == 0
+    rows = benchmark.read_rows(out / "episodes.csv")
+    assert [(r["agent"], r["seed"], r["status"]) for r in rows] == [("idm", "3", "ok")]
+    direct = benchmark.run_job(benchmark.Job("thesis_linear_lk", "idm", 0, 3))
+    assert float(rows[0]["mean_speed"]) == pytest.approx(direct["mean_speed"], abs=1e-9)  # the same episode
+    provenance = json.loads((out / "run.json").read_text())
+    assert provenance["where"] == "emergency_steps > 0" and provenance["episodes"] == 1
+    for argv, message in ((["--where", "no_such_metric", "--out", str(tmp_path / "x")], "no column 'no_such_metric'"),
+                          (["--where", "emergency_steps", "--out", str(out)], "already holds a run")):  # fmt: skip
+        with pytest.raises(SystemExit) as stop:
+            script.main([str(run), *argv])
+        assert stop.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
 
 
 def test_train_baselines_trains_every_seed_reports_and_selects(tmp_path: Path) -> None:

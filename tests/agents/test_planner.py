@@ -203,10 +203,34 @@ def test_a_stale_failsafe_is_refused_and_the_ev_brakes_in_an_emergency(monkeypat
     action, _ = agent.predict(blocked)
     info = agent.last_step_info
     assert info["applied"] == "emergency" and info["invariant_holds"] is False
-    assert info["failsafe_refusal"] == refusal
+    assert info["failsafe_refusal"].startswith(refusal + "; braking now: ")  # braking cannot stop in 7 m either
     u = env.unwrapped.actions.to_physical(action)
     assert u[0] == pytest.approx(-agent.terminal_brake, abs=1e-6)  # brakes at once, at the terminal law's bound
     assert len(agent.failsafe.remaining()) == 0 and len(info["fallback"]["inputs"]) == 1
+
+
+def test_where_the_stored_failsafe_fails_braking_now_is_checked_like_one(monkeypatch, planner_under_way) -> None:
+    """The stored failsafe accelerates at full throttle over the whole horizon and a stopped car
+    stands 90 m ahead in the EV's lane (28.75 m/s): that sequence cannot stop behind it, braking
+    at the terminal law's bound from here can (69 m). With no FMPC (forced here) the EV brakes
+    by the terminal law, certified by the re-check that refused the stored one, not as an
+    emergency."""
+    env, agent, obs = planner_under_way
+    blocked = {k: v.copy() for k, v in obs.items()}
+    row = blocked["tvs"][0]
+    row[1], row[2], row[3] = blocked["ego"][0] + 90.0, 0.0, blocked["ego"][1]
+    agent.failsafe.store(np.tile([agent.model.u_max[0], 0.0], (agent.settings.horizon_fmpc, 1)))
+    x0 = agent.model.state_from_obs(blocked["ego"])
+    guess = agent.failsafe.rollout(x0, 0)
+    assert agent.failsafe.refusal_of_stored(x0, agent._scene(x0, blocked["tvs"], guess)) != ""
+    real_solve = agent.fmpc.solve
+    monkeypatch.setattr(agent.fmpc, "solve", lambda *a, **k: real_solve(*a, **k)._replace(feasible=False))
+    action, _ = agent.predict(blocked)
+    info = agent.last_step_info
+    assert info["applied"] == "terminal_law" and info["invariant_holds"] is True and info["failsafe_refusal"] == ""
+    u = env.unwrapped.actions.to_physical(action)
+    assert u[0] == pytest.approx(-agent.terminal_brake, abs=1e-6)
+    assert len(agent.failsafe.remaining()) == 0  # the terminal law from here on, until a plan is certified
 
 
 def test_with_a_fast_car_close_behind_the_in_lane_failsafe_keeps_the_ev_certified() -> None:
