@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 import itertools
 import json
 import logging
@@ -242,8 +243,6 @@ def read_run(folder: Path) -> list[dict[str, Any]]:
     packed = folder / "episodes.csv.gz"
     if not packed.is_file():
         return []
-    import gzip
-
     with gzip.open(packed, "rt", newline="") as f:
         return [dict(row) for row in csv.DictReader(f)]
 

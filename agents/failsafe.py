@@ -130,14 +130,15 @@ class Failsafe:
             self.inputs = None
             return "terminal_law", self.terminal_law(x0), True
         refusal = self.refusal_of_stored(x0, scene)
-        if refusal and self.inputs is not None:
+        if refusal and len(self.remaining()) > 0:
             # Braking in the lane from here is a sequence too: with the store empty, the re-check
-            # checks the terminal law from x_0, exactly as it checks a stored one. An EV that crept
-            # up to a stopped car on a plan ending on the terminal set's row may find that plan a
-            # centimetre past the row a step later, and braking at once stops it short of it
-            # (rl_hard seed 11053; 59 of the 74 steps that lost the certificate on 11000-11099,
-            # 58 such creeps, are certified so, with the same inputs: the terminal law, which
-            # the emergency law is wherever the terminal law keeps the body on the road).
+            # checks the terminal law from x_0, exactly as it checks a stored one (an empty store
+            # has just been checked so). An EV that crept up to a stopped car on a plan ending on
+            # the terminal set's row may find that plan a centimetre past the row a step later,
+            # and braking at once stops it short of it (rl_hard seed 11053; 59 of the 74 steps
+            # that lost the certificate on 11000-11099, 58 such creeps, are certified so, with
+            # the same inputs: the terminal law, which the emergency law is wherever the
+            # terminal law keeps the body on the road).
             self.inputs = None
             braking = self.refusal_of_stored(x0, scene)
             if not braking:

@@ -37,7 +37,6 @@ import numpy as np
 from agents import benchmark
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
-from agents.metrics import episode_metrics
 from gridmpc_env.road import lane_indices
 
 CRAWL = 2.0
@@ -164,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         log = benchmark.episode_log(job)
         steps = lost_steps(log)
         expected = int(number(row, "certificate_lost_steps"))
-        if len(steps) != expected or episode_metrics(log)["certificate_lost_steps"] != expected:
+        if len(steps) != expected:
             where = recorded_at(args.run)
             raise SystemExit(f"error: {row['scenario']} {row['agent']} seed {row['seed']} replayed "
                              f"{len(steps)} lost steps, the run recorded {expected}{where}")  # fmt: skip

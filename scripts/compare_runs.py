@@ -24,7 +24,7 @@ from scipy import stats
 
 from agents import benchmark
 from agents.atomic import write_text_atomic
-from agents.campaign_report import number
+from agents.campaign_report import finite, number
 
 Key = tuple[str, str, str]
 
@@ -59,9 +59,8 @@ def count(rows: list[dict[str, Any]], metric: str) -> int:
 
 def _total(rows: list[dict[str, Any]], metric: str) -> str:
     """The metric summed over the rows that have it, '-' where none does."""
-    values = [number(r, metric) for r in rows]
-    finite = [v for v in values if math.isfinite(v)]
-    return f"{sum(finite):.0f}" if finite else "-"
+    values = finite(rows, metric)
+    return f"{sum(values):.0f}" if values else "-"
 
 
 def markdown(pairs: dict[tuple[str, str], list[tuple]], labels: tuple[str, str]) -> str:
