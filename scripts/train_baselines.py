@@ -52,6 +52,9 @@ class Run:
     out: Path
     overrides: tuple[tuple[str, str], ...] = ()
     """Hyperparameter overrides (``gridmpc-train --set KEY=VALUE``), from the config's ``set``."""
+    challenges: str = ""
+    """The committed algorithm this one replaces only if it wins over the seeds (the config's
+    ``challenges``; :func:`verdicts`)."""
 
     @property
     def name(self) -> str:
@@ -83,9 +86,10 @@ def _from_root(path: Path) -> Path:
     return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
 
 
-ALGO_KEYS = {"timesteps", "eval_freq", "set", "seeds", "ego_models"}
+ALGO_KEYS = {"timesteps", "eval_freq", "set", "seeds", "ego_models", "challenges"}
 """Keys of an algorithm's entry; ``seeds`` and ``ego_models`` override the config's (a
-one-seed pilot, or an algorithm whose other EV model waits for a decision)."""
+one-seed pilot, or an algorithm whose other EV model waits for a decision); ``challenges``
+names the algorithm it must beat to replace (the rule of :func:`verdicts`)."""
 
 
 def load_runs(config: Path) -> list[Run]:
@@ -98,9 +102,14 @@ def load_runs(config: Path) -> list[Run]:
         stray = sorted(set(spec.get("ego_models", [])) - set(data["ego_models"]))
         if stray:
             raise SystemExit(f"error: {config}: algos.{algo}.ego_models: {stray} not in {data['ego_models']}")
+        rival = spec.get("challenges")
+        if rival is not None and (rival == algo or rival not in data["algos"]):
+            raise SystemExit(f"error: {config}: algos.{algo}.challenges: '{rival}' is not another of the config's "
+                             f"algorithms ({', '.join(a for a in data['algos'] if a != algo)})")  # fmt: skip
     return [
         Run(algo, ego, int(seed), int(spec["timesteps"]), int(spec["eval_freq"]), int(data["eval_episodes"]),
-            str(data["scenario"]), out, tuple((k, json.dumps(v)) for k, v in (spec.get("set") or {}).items()))
+            str(data["scenario"]), out, tuple((k, json.dumps(v)) for k, v in (spec.get("set") or {}).items()),
+            str(spec.get("challenges") or ""))
         for algo, spec in data["algos"].items() for ego in spec.get("ego_models", data["ego_models"])
         for seed in spec.get("seeds", data["seeds"])
     ]  # fmt: skip
@@ -164,7 +173,40 @@ def report(runs: list[Run]) -> str:
     missing = [r.name for r in runs if r not in done]
     if missing:
         lines += ["", f"Not finished: {', '.join(missing)}."]
+    decided = verdicts(runs, done)
+    if decided:
+        lines += ["", "The challengers (an algorithm replaces the one it challenges, per EV model, only if the mean "
+                  "over its seeds of the best validation return is higher and the mean collision rate at those "
+                  "best checkpoints is not):", "", *(f"- {line}" for line in decided)]  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def verdicts(runs: list[Run], done: dict[Run, dict[str, Any]]) -> list[str]:
+    """Per challenger and EV model, the rule's outcome, or what it waits for: every planned
+    seed of both algorithms must have finished its budget (a best found early is not yet a best)."""
+    out = []
+    for algo, ego in dict.fromkeys((r.algo, r.ego_model) for r in runs if r.challenges):
+        rival = next(r.challenges for r in runs if r.algo == algo)
+        sides = {name: [r for r in runs if r.algo == name and r.ego_model == ego] for name in (algo, rival)}
+        head = f"{algo.upper()} against {rival.upper()} ({ego})"
+        waiting = [r.name for group in sides.values() for r in group if r not in done]
+        if not sides[rival]:
+            out.append(f"{head}: no {rival} run of this EV model in the config to compare with.")
+            continue
+        if waiting:
+            out.append(f"{head}: waits for {', '.join(waiting)} to finish.")
+            continue
+        ret = {n: float(np.mean([done[r]["best"]["mean_return"] for r in g])) for n, g in sides.items()}
+        col = {n: float(np.mean([done[r]["best"]["collision_rate"] for r in g])) for n, g in sides.items()}
+        figures = (f"best return {ret[algo]:.2f} against {ret[rival]:.2f}, collisions at the best "
+                   f"{100 * col[algo]:.1f} % against {100 * col[rival]:.1f} % ({len(sides[algo])} and "
+                   f"{len(sides[rival])} seeds)")  # fmt: skip
+        # the rates are counts over the episodes: equal means may differ in the last bit
+        reasons = (["its return is not higher"] if ret[algo] <= ret[rival] else []) + (
+            ["its collision rate is higher"] if col[algo] > col[rival] + 1e-9 else [])  # fmt: skip
+        verdict = f"does not replace it: {' and '.join(reasons)}" if reasons else f"replaces {rival.upper()}"
+        out.append(f"{head}: {figures}: {verdict}.")
+    return out
 
 
 def _groups(done: dict[Run, dict[str, Any]]) -> dict[tuple[str, str], list[tuple[Run, dict[str, Any]]]]:

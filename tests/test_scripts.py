@@ -225,6 +225,43 @@ def test_train_baselines_trains_every_seed_reports_and_selects(tmp_path: Path) -
     assert chosen["onnx"]["file"] == "ppo_point_mass.onnx" and (models / "ppo_point_mass.onnx").is_file()
 
 
+def test_train_baselines_report_applies_the_challengers_rule_only_over_finished_seeds(tmp_path: Path) -> None:
+    """A challenger replaces the algorithm it challenges only on a higher mean best return at
+    a mean collision rate no higher; while a seed of either is unfinished the report says it
+    waits; a challenge of an algorithm the config does not train is refused by name."""
+    driver = _script("train_baselines")
+    config = tmp_path / "plan.yaml"
+    plan = {"scenario": "mixture", "out": str(tmp_path), "ego_models": ["point_mass"], "seeds": [0, 1],
+            "eval_episodes": 1, "algos": {"sac": {"timesteps": 100, "eval_freq": 50},
+                                          "tqc": {"timesteps": 100, "eval_freq": 50, "challenges": "sac"}}}  # fmt: skip
+    config.write_text(json.dumps(plan))
+    runs = {r.name: r for r in driver.load_runs(config)}
+
+    def finish(name: str, best: float, collisions: float) -> None:
+        entry = {"timesteps": 100, "mean_return": best, "collision_rate": collisions, "mean_speed": 20.0}
+        manifest = {"timesteps": 100, "best": entry, "eval": {"history": [entry]}, "train_wall_s": 60.0}
+        driver.manifest_path(runs[name].model).write_text(json.dumps(manifest))
+
+    finish("sac_point_mass_seed0", 70.0, 0.10)
+    finish("sac_point_mass_seed1", 74.0, 0.14)
+    finish("tqc_point_mass_seed0", 75.0, 0.12)
+    text = driver.report(list(runs.values()))
+    assert "- TQC against SAC (point_mass): waits for tqc_point_mass_seed1 to finish." in text
+    finish("tqc_point_mass_seed1", 71.0, 0.12)  # mean 73.0 against 72.0, collisions 12 % against 12 %
+    text = driver.report(list(runs.values()))
+    assert ("- TQC against SAC (point_mass): best return 73.00 against 72.00, collisions at the best 12.0 % "
+            "against 12.0 % (2 and 2 seeds): replaces SAC.") in text  # fmt: skip
+    finish("tqc_point_mass_seed1", 71.0, 0.20)
+    assert "(2 and 2 seeds): does not replace it: its collision rate is higher." in driver.report(list(runs.values()))
+    finish("tqc_point_mass_seed1", 69.0, 0.20)
+    assert "does not replace it: its return is not higher and its collision rate is higher." in driver.report(
+        list(runs.values()))  # fmt: skip
+    plan["algos"]["tqc"]["challenges"] = "td3"
+    config.write_text(json.dumps(plan))
+    with pytest.raises(SystemExit, match=r"algos.tqc.challenges: 'td3' is not another of the config's algorithms"):
+        driver.load_runs(config)
+
+
 def test_pilot_compare_puts_the_pilot_beside_each_groups_seeds_at_equal_steps(tmp_path: Path) -> None:
     """A pilot still training (history in its .state/progress.json) against two finished
     seeds (manifests): each of its steps beside the seeds' mean and spread at that step,

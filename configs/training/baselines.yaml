@@ -27,4 +27,5 @@ algos:
   # SAC's mean and its collision rate at the best checkpoint is not higher.
   # At 1M: best 74.82 at 800k against SAC's 74.74, passed by 0.07 (docs/rl.md): the point
   # mass's seeds 1 and 2 train next; the bicycle's wait for their decision (ego_models below).
-  tqc: {timesteps: 1000000, eval_freq: 50000, ego_models: [point_mass]}
+  # `challenges: sac` makes --report apply that three-seed rule (scripts/train_baselines.py verdicts).
+  tqc: {timesteps: 1000000, eval_freq: 50000, ego_models: [point_mass], challenges: sac}
