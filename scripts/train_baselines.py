@@ -185,14 +185,13 @@ def verdicts(runs: list[Run], done: dict[Run, dict[str, Any]]) -> list[str]:
     """Per challenger and EV model, the rule's outcome, or what it waits for: every planned
     seed of both algorithms must have finished its budget (a best found early is not yet a best)."""
     out = []
-    for algo, ego in dict.fromkeys((r.algo, r.ego_model) for r in runs if r.challenges):
-        rival = next(r.challenges for r in runs if r.algo == algo)
+    for algo, ego, rival in dict.fromkeys((r.algo, r.ego_model, r.challenges) for r in runs if r.challenges):
         sides = {name: [r for r in runs if r.algo == name and r.ego_model == ego] for name in (algo, rival)}
         head = f"{algo.upper()} against {rival.upper()} ({ego})"
-        waiting = [r.name for group in sides.values() for r in group if r not in done]
         if not sides[rival]:
             out.append(f"{head}: no {rival} run of this EV model in the config to compare with.")
             continue
+        waiting = [r.name for group in sides.values() for r in group if r not in done]
         if waiting:
             out.append(f"{head}: waits for {', '.join(waiting)} to finish.")
             continue
