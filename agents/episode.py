@@ -52,6 +52,9 @@ class EpisodeLog:
     """Whether the env classifies contacts (False: an env whose info has no ``contact``)."""
     redraws: dict[str, int] = field(default_factory=dict)
     """Draws redone at reset: invalid placements, starts without a safe fallback."""
+    tv_bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """The TV bounds the planner was given (``TVModelConfig``): ``accel`` and
+    ``lateral_accel`` [m/s^2], ``lateral_speed`` [m/s]; empty where not recorded."""
 
     def array(self, name: str) -> np.ndarray:
         return np.array(getattr(self, name))
@@ -62,6 +65,8 @@ class EpisodeLog:
 
 
 _HEAVY = ("bog", "worst_case_grid")
+TV_BOUNDS = ("accel", "lateral_accel", "lateral_speed")
+"""The TV bounds a log keeps (:attr:`EpisodeLog.tv_bounds`): what recursive feasibility assumes."""
 
 
 def run_episode(
@@ -82,6 +87,7 @@ def run_episode(
         tv_sizes=np.array([[tv.LENGTH, tv.WIDTH] for tv in base.tvs]).reshape(-1, 2),
         road=(base.geometry.lanes, base.geometry.lane_width), input_names=base.actions.names,
         reference_speed=base.config.ego.reference_speed, dt=base.config.dt,
+        tv_bounds={name: tuple(getattr(base.config.tv_model, name)) for name in TV_BOUNDS},
     )  # fmt: skip
     log.redraws = dict(info.get("redraws", {}))
     monitor = SafetyMonitor(base) if base.SAFETY_MONITOR else None

@@ -14,7 +14,11 @@ what it certified a step before. Each step gets one of these causes:
 - ``a TV beside pulled ahead``: at the last certified step a TV in a lane beside the EV was
   beside it (rear behind the EV's front, so left out by the in-lane failsafe: it may not cut
   in), now it is ahead of the EV's front and its worst case counts again, cut-in included;
-- ``other``: neither.
+- ``a TV left its bounds``: not those, but a TV within :data:`NEAR` of the EV moved, since
+  the last certified step, outside the bounds the planner was given (``EpisodeLog.tv_bounds``:
+  its acceleration, lateral acceleration or lateral speed, from the log's true states), so
+  the worst case the certificate was built on did not hold: recursive feasibility assumes it;
+- ``other``: none of these.
 
 The TVs' positions are the log's true states, not the planner's observation rows.
 
@@ -44,10 +48,15 @@ CRAWL = 2.0
 BESIDE_MARGIN = 0.5
 """A TV is beside the EV while its rear is this far behind the EV's front [m] (the planner's
 ``beside_margin``, restated: the check reads the log, not the planner)."""
-CAUSES = ("stopping inside the terminal gap", "a TV beside pulled ahead", "other")
+NEAR = 60.0
+"""TVs this close to the EV along the road (centre to centre [m]) are checked against their
+bounds: the reach of a failsafe's horizon, not a planner setting."""
+TOLERANCE = 1e-3
+"""How far past a bound a TV's logged motion must be to count (rounding of the log)."""
+CAUSES = ("stopping inside the terminal gap", "a TV beside pulled ahead", "a TV left its bounds", "other")
 
 # EpisodeLog.tvs rows: the TVs' true states [s, v_s, d, v_d]; obs['ego'] rows: s, d, v_s, v_d, speed, heading
-S, V_S, D = 0, 1, 2
+S, V_S, D, V_D = 0, 1, 2, 3
 
 
 def recorded_at(run: Path) -> str:
@@ -94,18 +103,40 @@ def pulled_ahead(log: Any, k: int, j: int) -> list[int]:
     return [int(i) for i in np.flatnonzero(was_beside & lane_k & (rear_k > 0))]
 
 
+def out_of_bounds(log: Any, k: int, j: int) -> list[list[Any]]:
+    """TVs within :data:`NEAR` of the EV at step k whose motion from step j to k left the
+    bounds the planner was given: per TV and bound, [gap [m], bound, the farthest value]."""
+    if not log.tv_bounds:
+        return []
+    n = min(len(tvs) for tvs in log.tvs[j : k + 1])
+    tvs = np.array([np.asarray(rows, dtype=float)[:n] for rows in log.tvs[j : k + 1]])  # (steps, TVs, 4)
+    motion = {"accel": np.diff(tvs[:, :, V_S], axis=0) / log.dt,
+              "lateral_accel": np.diff(tvs[:, :, V_D], axis=0) / log.dt, "lateral_speed": tvs[1:, :, V_D]}  # fmt: skip
+    gaps = tvs[-1, :, S] - float(log.ego[k][0])
+    found = []
+    for i in np.flatnonzero(np.abs(gaps) <= NEAR):
+        for name, values in motion.items():
+            low, high = log.tv_bounds[name]
+            past = np.maximum(low - values[:, i], values[:, i] - high)
+            if past.max() > TOLERANCE:
+                found.append([round(float(gaps[i]), 1), name, round(float(values[int(np.argmax(past)), i]), 2)])
+    return found
+
+
 def analyse(log: Any, k: int, j: int) -> dict[str, Any]:
     """What the failsafe said at lost step k (last certified step j) and what the traffic did."""
     speed = float(log.ego[k][4])
     refusal = str(log.steps[k].get("failsafe_refusal", ""))
     every = refusal.split("; in lane: ")[0]
-    ahead = pulled_ahead(log, k, j)
+    ahead, outside = pulled_ahead(log, k, j), out_of_bounds(log, k, j)
     if speed < CRAWL and "terminal set" in every:
         cause = CAUSES[0]
     elif ahead:
         cause = CAUSES[1]
-    else:
+    elif outside:
         cause = CAUSES[2]
+    else:
+        cause = CAUSES[3]
     tvs = np.asarray(log.tvs[k], dtype=float)
     return {
         "step": k,
@@ -115,6 +146,7 @@ def analyse(log: Any, k: int, j: int) -> dict[str, Any]:
         "cause": cause,
         "refusal": refusal,
         "pulled_ahead": [[round(float(tvs[i, S] - log.ego[k][0]), 1), round(float(tvs[i, V_S]), 1)] for i in ahead],
+        "out_of_bounds": outside,
     }
 
 
@@ -125,20 +157,29 @@ def markdown(found: Sequence[dict[str, Any]], run: Path, episodes: int) -> str:
              "each re-driven from its seed (`python scripts/certificate_lost_causes.py`): the EV's speed, "
              "the steps since the last certified one (more than 1: the loss goes on), the failsafe's reason "
              "for refusing its stored sequence (`failsafe_refusal`) and the TVs that were beside the EV at "
-             "the last certified step and are ahead of its front now (gap [m], speed [m/s]).",
+             "the last certified step and are ahead of its front now (gap [m], speed [m/s]), and the TVs "
+             f"within {NEAR:g} m that left the bounds the planner was given since then (gap [m], the bound, "
+             "the farthest value [m/s^2 or m/s]).",
              "", "| cause | steps | episodes | EV speed [m/s] |", "|---|---|---|---|"]  # fmt: skip
     for cause in CAUSES:
         of = [f for f in found if f["cause"] == cause]
         speeds = f"{min(f['speed'] for f in of):.2f}-{max(f['speed'] for f in of):.2f}" if of else "-"
         episodes_of = len({(f["scenario"], f["agent"], f["seed"]) for f in of})
         lines.append(f"| {cause} | {counts.get(cause, 0)} | {episodes_of} | {speeds} |")
+    onsets = [f for f in found if f["steps_since_certified"] == 1]
+    lines += ["", f"The {len(onsets)} losses' first steps (since certified: 1) by the bound a TV within {NEAR:g} m "
+              "left (one step may count under several):", "", "| bound | first steps |", "|---|---|"]  # fmt: skip
+    for name in ("accel", "lateral_accel", "lateral_speed"):
+        lines.append(f"| {name} | {sum(any(o[1] == name for o in f.get('out_of_bounds', [])) for f in onsets)} |")
     lines += ["", "| scenario | agent | seed | step | since certified | EV speed [m/s] | applied | cause | "
-              "TVs pulled ahead | the failsafe's reason |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+              "TVs pulled ahead | TVs out of bounds | the failsafe's reason |", "|---" * 11 + "|"]  # fmt: skip
     for f in found:
         ahead = ", ".join(f"{g:g} m, {v:g}" for g, v in f["pulled_ahead"]) or "-"
+        outside = ", ".join(f"{g:g} m, {name} {v:g}" for g, name, v in f.get("out_of_bounds", [])) or "-"
         refusal = f["refusal"] or "-"
         lines.append(f"| {f['scenario']} | {f['agent']} | {f['seed']} | {f['step']} | {f['steps_since_certified']} "
-                     f"| {f['speed']:.2f} | {f['applied']} | {f['cause']} | {ahead} | {refusal} |")  # fmt: skip
+                     f"| {f['speed']:.2f} | {f['applied']} | {f['cause']} | {ahead} | {outside} "
+                     f"| {refusal} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

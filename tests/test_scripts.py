@@ -541,6 +541,16 @@ def test_certificate_lost_causes_name_why_the_stored_failsafe_failed(tmp_path: P
     assert passed["speed"] == 20.0 and passed["refusal"] == footprint and passed["applied"] == "emergency"
     # the same speed: the TV stays beside, nothing explains the refusal
     assert script.analyse(_lost_log(20.0, 20.0, footprint), 4, 3)["cause"] == "other"
+    # ... unless it left the bounds the planner was given: 0.5 m/s lateral speed in one step
+    bounded = _lost_log(20.0, 20.0, footprint)
+    bounded.tv_bounds = {"accel": (-3.0, 2.0), "lateral_accel": (-0.25, 0.25), "lateral_speed": (-1.0, 1.0)}
+    assert script.analyse(bounded, 4, 3)["out_of_bounds"] == []
+    bounded.tvs[4] = bounded.tvs[4].copy()
+    bounded.tvs[4][0, 3] = 0.5
+    left = script.analyse(bounded, 4, 3)
+    assert left["cause"] == "a TV left its bounds" and left["out_of_bounds"] == [[3.8, "lateral_accel", 2.5]]
+    page = script.markdown([{"scenario": "s", "agent": "a", "seed": 1, **left}], tmp_path / "r", 1)
+    assert "| 3.8 m, lateral_accel 2.5 |" in page and "| lateral_accel | 1 |" in page and "| accel | 0 |" in page
     # crawling, the stored stop past the terminal set's row
     stop = "every TV: terminal set: too close behind a TV or phantom to stop; in lane: the same"
     crawl = script.analyse(_lost_log(0.0, 0.5, stop), 4, 3)

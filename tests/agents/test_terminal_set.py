@@ -400,6 +400,8 @@ def test_in_stock_traffic_the_speed_governor_makes_the_ev_follow_instead_of_pump
         log = run_episode(f"{STOCK}:duration=16", "smpc_fmpc", 0, agent_config=cfg)
         figures[name] = episode_metrics(log)
         assert not log.crashed and not log.offroad
+    # the log keeps the TV bounds the planner was given: the adapter's (configs/stock/highway.yaml)
+    assert log.tv_bounds == {"accel": (-6.0, 3.0), "lateral_accel": (-0.25, 0.25), "lateral_speed": (-6.0, 6.0)}
     print({k: (round(m["rms_jerk"], 1), round(m["failsafe_rate"], 2)) for k, m in figures.items()})
     for smooth in ("rear_bound", "governor"):
         assert figures[smooth]["rms_jerk"] < 0.5 * figures["thesis"]["rms_jerk"]
