@@ -50,7 +50,8 @@ BESIDE_MARGIN = 0.5
 ``beside_margin``, restated: the check reads the log, not the planner)."""
 NEAR = 60.0
 """TVs this close to the EV along the road (centre to centre [m]) are checked against their
-bounds: the reach of a failsafe's horizon, not a planner setting."""
+bounds: about what the failsafe's horizon covers (12 steps of 0.2 s at 25 m/s), fixed here
+rather than read from the planner's settings."""
 TOLERANCE = 1e-3
 """How far past a bound a TV's logged motion must be to count (rounding of the log)."""
 CAUSES = ("stopping inside the terminal gap", "a TV beside pulled ahead", "a TV left its bounds", "other")
