@@ -41,6 +41,7 @@ import numpy as np
 from agents import benchmark
 from agents.atomic import write_text_atomic
 from agents.campaign_report import number
+from agents.episode import TV_BOUNDS
 from gridmpc_env.road import lane_indices
 
 CRAWL = 2.0
@@ -170,7 +171,7 @@ def markdown(found: Sequence[dict[str, Any]], run: Path, episodes: int) -> str:
     onsets = [f for f in found if f["steps_since_certified"] == 1]
     lines += ["", f"The {len(onsets)} losses' first steps (since certified: 1) by the bound a TV within {NEAR:g} m "
               "left (one step may count under several):", "", "| bound | first steps |", "|---|---|"]  # fmt: skip
-    for name in ("accel", "lateral_accel", "lateral_speed"):
+    for name in TV_BOUNDS:
         lines.append(f"| {name} | {sum(any(o[1] == name for o in f.get('out_of_bounds', [])) for f in onsets)} |")
     lines += ["", "| scenario | agent | seed | step | since certified | EV speed [m/s] | applied | cause | "
               "TVs pulled ahead | TVs out of bounds | the failsafe's reason |", "|---" * 11 + "|"]  # fmt: skip
