@@ -20,9 +20,11 @@ import gymnasium as gym
 from agents.settings import PlannerSettings, load_agent_config, parse_overrides
 from gridmpc_env._validation import deep_merge
 
-AGENT_NAMES = ("smpc", "smpc_fmpc", "idm", "ppo", "sac")
+BASELINES = ("ppo", "sac")
+"""The committed learned baselines: ``models/<algo>_<ev model>.onnx``, run with onnxruntime."""
+AGENT_NAMES = ("smpc", "smpc_fmpc", "idm", *BASELINES)
 """The planner alone, the planner guarded by the FMPC, highway-env's IDM / MOBIL, and the
-committed PPO / SAC baselines (``models/<algo>_<ev model>.onnx``, run with onnxruntime).
+committed PPO / SAC baselines (:data:`BASELINES`).
 Any trained model is ``sb3:<path.zip>`` (with the ``rl`` extra), your own agent
 ``py:<module>:<factory>``."""
 SB3_PREFIX = "sb3:"
@@ -167,7 +169,7 @@ def make_agent(name: str, env: gym.Env, config: str | Path | Mapping[str, Any] |
             raise ValueError(f"agent '{name}': its factory returned an '{type(agent).__name__}', which lacks "
                              "predict(obs, ...) -> (action, state) or reset()")  # fmt: skip
         return agent
-    if name in ("ppo", "sac"):  # the committed baselines run through onnxruntime: no torch needed
+    if name in BASELINES:  # the committed baselines run through onnxruntime: no torch needed
         from agents.onnx_policy import OnnxAgent
         from agents.rl import baseline_path
 
@@ -195,6 +197,7 @@ def _planner_settings(name: str, env: gym.Env, config: Any) -> PlannerSettings:
 
 __all__ = [
     "AGENT_NAMES",
+    "BASELINES",
     "PY_PREFIX",
     "SB3_PREFIX",
     "SHIELD_PREFIX",

@@ -33,6 +33,7 @@ from scipy import stats
 
 from agents import (
     AGENT_NAMES,
+    BASELINES,
     PY_PREFIX,
     SB3_PREFIX,
     SHIELD_PREFIX,
@@ -573,7 +574,7 @@ def _check_models(scenarios: Sequence[str], agents: Sequence[str]) -> dict[str, 
     """Every RL agent's model exists and was trained for every scenario's env interface;
     returns, per learned agent (``shield:`` and settings stripped), the models it will run."""
     inner = [split_settings(a)[0].removeprefix(SHIELD_PREFIX) for a in agents]
-    learned = list(dict.fromkeys(a for a in inner if a.startswith(SB3_PREFIX) or a in ("ppo", "sac")))
+    learned = list(dict.fromkeys(a for a in inner if a.startswith(SB3_PREFIX) or a in BASELINES))
     used: dict[str, set[Path]] = {agent: set() for agent in learned}
     # your own agents' source files, recorded as a model's are (their code is what ran)
     sources = {agent: python_source(agent) for agent in inner if agent.startswith(PY_PREFIX)}

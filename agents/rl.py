@@ -32,8 +32,6 @@ ALGORITHMS = ("ppo", "sac", "tqc")
 sb3-contrib's TQC (SAC with a distributional critic that drops the top quantiles)."""
 OFF_POLICY = ("sac", "tqc")
 """Algorithms with a replay buffer (part of a training's state) and a tanh-squashed actor."""
-BASELINE_NAMES = ("ppo", "sac")
-"""Agent names of the committed baselines: ``ppo`` / ``sac`` pick ``models/<algo>_<ev model>.zip``."""
 
 
 class ModelError(ValueError):
@@ -136,14 +134,24 @@ def baseline_path(algo: str, env: gym.Env) -> Path:
     """The committed baseline of ``algo`` for this env: ``<algo>_<EV model>.zip`` for ours;
     for highway-env's stock traffic ``<algo>_stock_<n>lanes.zip``, the model trained there
     (lanes are part of its interface), where one is committed, else ``<algo>_bicycle.zip``:
-    highway-env's ego is a kinematic bicycle, and the ``road`` observation fits any lane count."""
+    highway-env's ego is a kinematic bicycle, and the ``road`` observation fits any lane count.
+    A ModelError names the EV model that has no such file (and the ones that have)."""
     from gridmpc_env.stock import StockHighwayEnv
 
     base = unwrap(env)
     if isinstance(base, StockHighwayEnv):
         trained_there = models_dir() / f"{algo}_stock_{base.lanes}lanes.zip"
-        return trained_there if trained_there.is_file() else models_dir() / f"{algo}_bicycle.zip"
-    return models_dir() / f"{algo}_{base.config.ego.model}.zip"
+        if trained_there.is_file():
+            return trained_there
+        ego_model, where = "bicycle", " (highway-env's stock traffic drives a kinematic bicycle)"
+    else:
+        ego_model, where = base.config.ego.model, ""
+    path = models_dir() / f"{algo}_{ego_model}.zip"
+    if not path.is_file():
+        have = sorted(p.stem.removeprefix(f"{algo}_") for p in models_dir().glob(f"{algo}_*.zip"))
+        raise ModelError(f"no committed {algo} model for the {ego_model} EV model{where}: {path} does not exist "
+                         f"({algo} has models for: {', '.join(have) or 'none'})")  # fmt: skip
+    return path
 
 
 def read_manifest(model_path: Path) -> dict[str, Any]:

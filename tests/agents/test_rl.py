@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -359,6 +360,29 @@ def test_a_bicycle_road_model_drives_highway_envs_traffic(tmp_path: Path) -> Non
         env.step(action)
     with pytest.raises(ModelError, match="ego_model: model 'bicycle' vs env 'point_mass'"):
         make_agent(f"sb3:{out}", make_env("random_two_lane"))
+
+
+def test_a_baseline_without_a_model_for_the_ev_names_the_ev_model(tmp_path: Path, monkeypatch, capsys) -> None:
+    """Where no model of a baseline exists for the env's EV model (ours or highway-env's
+    bicycle), the agent and the runner refuse it with an error that names that EV model
+    and the EV models the baseline has."""
+    import agents.rl
+    from gridmpc_env.registration import make_env
+
+    for ext in ("zip", "json", "onnx"):  # only the point-mass SAC
+        committed = agents.rl.models_dir() / f"sac_point_mass.{ext}"
+        (tmp_path / committed.name).write_bytes(committed.read_bytes())
+    monkeypatch.setattr(agents.rl, "models_dir", lambda: tmp_path)
+    assert make_agent("sac", make_env("random_two_lane")).manifest["interface"]["ego_model"] == "point_mass"
+    for scenario, where in (("thesis_bicycle_lc", ""), ("highway-v0:lanes_count=3", " (highway-env's stock")):
+        with pytest.raises(ModelError, match=rf"no committed sac model for the bicycle EV model{re.escape(where)}"
+                                             r".*\(sac has models for: point_mass\)"):  # fmt: skip
+            make_agent("sac", make_env(scenario))
+    argv = ["--scenarios", "thesis_bicycle_lc", "--agents", "sac", "--episodes", "1", "--out", str(tmp_path / "r")]
+    assert benchmark.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "agent 'sac' on scenario 'thesis_bicycle_lc': no committed sac model for the bicycle EV model" in err
+    assert not (tmp_path / "r").exists()
 
 
 def test_hyperparameters_from_a_manifest_retrain_a_model_as_it_was(tiny_model: Path, tmp_path: Path, capsys) -> None:
