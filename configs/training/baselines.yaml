@@ -28,4 +28,7 @@ algos:
   # At 1M: best 74.82 at 800k against SAC's 74.74, passed by 0.07 (docs/rl.md): the point
   # mass's seeds 1 and 2 train next; the bicycle's wait for their decision (ego_models below).
   # `challenges: sac` makes --report apply that three-seed rule (scripts/train_baselines.py verdicts).
+  # Three seeds (--report, models/runs/training.md): best return 77.0 against SAC's 72.1, but
+  # 14.0 % collisions at those bests against 12.0 %: TQC does not replace SAC, and the bicycle's
+  # TQC runs are not trained (docs/rl.md, "TQC's three seeds").
   tqc: {timesteps: 1000000, eval_freq: 50000, ego_models: [point_mass], challenges: sac}
