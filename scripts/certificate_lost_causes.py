@@ -131,14 +131,9 @@ def analyse(log: Any, k: int, j: int) -> dict[str, Any]:
     refusal = str(log.steps[k].get("failsafe_refusal", ""))
     every = refusal.split("; in lane: ")[0]
     ahead, outside = pulled_ahead(log, k, j), out_of_bounds(log, k, j)
-    if speed < CRAWL and "terminal set" in every:
-        cause = CAUSES[0]
-    elif ahead:
-        cause = CAUSES[1]
-    elif outside:
-        cause = CAUSES[2]
-    else:
-        cause = CAUSES[3]
+    # the first cause (in CAUSES' order) whose sign is there, else "other"
+    signs = (speed < CRAWL and "terminal set" in every, bool(ahead), bool(outside))
+    cause = next((c for c, seen in zip(CAUSES[:-1], signs, strict=True) if seen), CAUSES[-1])
     tvs = np.asarray(log.tvs[k], dtype=float)
     return {
         "step": k,
